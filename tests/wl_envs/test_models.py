@@ -1,0 +1,131 @@
+"""The MuJoCo and pinocchio models, generated from one set of parameters, agree."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wl_envs.errors import ConfigError
+from wl_envs.robot.builder import robot_mjcf_path
+from wl_envs.robot.indices import JOINT_NAMES, MjIndex
+from wl_envs.robot.params import LEGS, RobotParams
+from wl_envs.robot.pin_model import PinRobot
+
+N_SAMPLES = 25
+TOL = 1e-8
+
+
+def _random_state(m: mujoco.MjModel, d: mujoco.MjData, rng: np.random.Generator) -> None:
+    d.qpos[:3] = rng.normal(size=3)
+    quat = rng.normal(size=4)
+    d.qpos[3:7] = quat / np.linalg.norm(quat)
+    for j in range(1, m.njnt):
+        lo, hi = m.jnt_range[j] if m.jnt_limited[j] else (-np.pi, np.pi)
+        d.qpos[m.jnt_qposadr[j]] = rng.uniform(lo, hi)
+    d.qvel[:] = rng.normal(scale=2.0, size=m.nv)
+    mujoco.mj_forward(m, d)
+
+
+@pytest.fixture(scope="module")
+def models(params):
+    m = mujoco.MjModel.from_xml_path(str(robot_mjcf_path(params)))
+    return m, mujoco.MjData(m), MjIndex.from_model(m), PinRobot.from_params(params)
+
+
+def test_robot_matches_the_brief(params):
+    assert 45.0 <= params.total_mass <= 50.0
+    assert params.base_mass > params.total_mass / 2  # the base carries most of the mass
+    assert 0.07 <= params.wheel_radius <= 0.08
+    m = mujoco.MjModel.from_xml_path(str(robot_mjcf_path(params)))
+    assert (m.nq, m.nv, m.nu) == (23, 22, 16)
+    assert np.isclose(m.body_mass.sum(), params.total_mass)
+    # at the nominal posture every wheel axis is the base's lateral axis
+    d = mujoco.MjData(m)
+    index = MjIndex.from_model(m)
+    d.qpos[2] = params.nominal_base_height
+    d.qpos[3] = 1.0
+    for leg in LEGS:
+        for joint, angle in zip(("HAA", "HFE", "KFE"), params.nominal_leg_angles(leg), strict=True):
+            d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{leg}_{joint}")]] = angle
+    mujoco.mj_forward(m, d)
+    for k, leg in enumerate(LEGS):
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{leg}_WHEEL")
+        np.testing.assert_allclose(d.xaxis[j], [0, 1, 0], atol=1e-12)
+        # the analytic nominal wheel centre (used by planners) is where MuJoCo puts it
+        centre = d.xpos[index.wheel_body[k]]
+        np.testing.assert_allclose(
+            centre - [0, 0, params.nominal_base_height], params.nominal_wheel_centre_B(leg), atol=1e-12
+        )
+        assert abs(centre[2] - params.wheel_radius) < 1e-12  # wheels touch flat ground
+
+
+def test_models_agree_at_random_states(models, params):
+    m, d, index, robot = models
+    rng = np.random.default_rng(7)
+    worst = dict.fromkeys(("mass_matrix", "bias", "wheel_centre", "contact_jacobian"), 0.0)
+    M = np.zeros((m.nv, m.nv))
+    for _ in range(N_SAMPLES):
+        _random_state(m, d, rng)
+        q = robot.q_from_mujoco(d.qpos, index.qpos_joint)
+        v = robot.v_from_mujoco(d.qpos, d.qvel, index.qvel_joint)
+        T = robot.velocity_map(q)
+        np.testing.assert_allclose(T @ v, d.qvel, atol=1e-12)  # the conversion is T
+
+        mujoco.mj_fullM(m, d, M)
+        M_pin = pin.crba(robot.model, robot.data, q)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        worst["mass_matrix"] = max(worst["mass_matrix"], np.abs(M_pin - T.T @ M @ T).max())
+
+        # h_pin = T^T (h_mj + M_mj Tdot v), Tdot v = [R (omega x v_B); 0]
+        Tdot_v = np.zeros(m.nv)
+        Tdot_v[:3] = T[:3, :3] @ np.cross(v[3:6], v[:3])
+        h_pin = pin.nle(robot.model, robot.data, q, v)
+        worst["bias"] = max(worst["bias"], np.abs(h_pin - T.T @ (d.qfrc_bias + M @ Tdot_v)).max())
+
+        centres = robot.wheel_centres(q)
+        worst["wheel_centre"] = max(worst["wheel_centre"], np.abs(centres - d.xpos[index.wheel_body]).max())
+
+        normal = rng.normal(size=3)
+        normal /= np.linalg.norm(normal)
+        for k in range(4):
+            J_pin = robot.contact_jacobian(q, k, normal)
+            point = d.xpos[index.wheel_body[k]] - params.wheel_radius * normal
+            jacp = np.zeros((3, m.nv))
+            mujoco.mj_jac(m, d, jacp, None, point, index.wheel_body[k])
+            worst["contact_jacobian"] = max(worst["contact_jacobian"], np.abs(J_pin - jacp @ T).max())
+    assert max(worst.values()) <= TOL, worst
+
+
+def test_contact_point_velocity_is_rolling(models, params):
+    """A wheel spinning at omega on a standing robot moves its contact point at -r omega along x."""
+    m, d, index, robot = models
+    d.qpos[:] = 0
+    d.qpos[3] = 1.0
+    d.qvel[:] = 0
+    d.qvel[index.qvel_joint[JOINT_NAMES.index("LF_WHEEL")]] = 10.0
+    mujoco.mj_forward(m, d)
+    q = robot.q_from_mujoco(d.qpos, index.qpos_joint)
+    v = robot.v_from_mujoco(d.qpos, d.qvel, index.qvel_joint)
+    robot.wheel_centres(q)
+    velocity = robot.contact_jacobian(q, 0, np.array([0.0, 0.0, 1.0])) @ v
+    np.testing.assert_allclose(velocity, [-params.wheel_radius * 10.0, 0, 0], atol=1e-12)
+
+
+def test_index_maps_are_by_name(models):
+    m, _, index, robot = models
+    for k, name in enumerate(JOINT_NAMES):
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+        assert index.qpos_joint[k] == m.jnt_qposadr[j]
+        assert m.actuator_trnid[index.actuator[k], 0] == j
+        assert robot.model.names[robot.model.getJointId(name)] == name
+
+
+def test_bad_parameters_are_rejected():
+    with pytest.raises(ConfigError, match="wheel_radius"):
+        dataclasses.replace(RobotParams(), wheel_radius=-0.1)
+    with pytest.raises(ConfigError, match="kfe_range"):
+        RobotParams(kfe_range=(0.5, -0.5))

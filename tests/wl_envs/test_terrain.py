@@ -1,0 +1,93 @@
+"""Terrains: the MuJoCo geometry and the planner's height function come from one description."""
+
+from __future__ import annotations
+
+import casadi as ca
+import mujoco
+import numpy as np
+import pytest
+
+from wl_envs.errors import ConfigError, UnknownNameError
+from wl_envs.scene import build_scene
+from wl_envs.terrain import TERRAIN_GROUP, TERRAINS, make_terrain, terrain_from_description
+
+N_RAYS = 250
+EDGE_CLEARANCE = 0.01  # [m] points this close to an edge are skipped (the exact height jumps there)
+
+
+def _ray_heights(terrain, params, xs, ys):
+    m = build_scene(params, terrain)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    groups = np.zeros(6, np.uint8)
+    groups[TERRAIN_GROUP] = 1
+    geom = np.zeros(1, np.int32)
+    top = 5.0
+    out = np.array(
+        [
+            top - mujoco.mj_ray(m, d, np.array([x, y, top]), np.array([0.0, 0.0, -1.0]), groups, 1, -1, geom)
+            for x, y in zip(xs, ys, strict=True)
+        ]
+    )
+    return out
+
+
+@pytest.mark.parametrize("kind", sorted(TERRAINS))
+def test_height_matches_raycast(kind, params):
+    terrain = make_terrain(kind)
+    rng = np.random.default_rng(3)
+    xs, ys = rng.uniform(-1.5, 5.5, N_RAYS), rng.uniform(-1.8, 1.8, N_RAYS)
+    away = terrain.edge_distance(xs, ys) > EDGE_CLEARANCE
+    assert away.sum() >= 200
+    error = np.abs(_ray_heights(terrain, params, xs[away], ys[away]) - terrain.height(xs[away], ys[away]))
+    assert error.max() <= 1e-3, f"{kind}: max |ray - height| = {error.max():.2e} m"
+    # scalar fast path used by the env agrees with the array version
+    for x, y in zip(xs[:20], ys[:20], strict=True):
+        assert terrain.height_at(x, y) == pytest.approx(float(terrain.height(x, y)), abs=1e-12)
+
+
+@pytest.mark.parametrize("kind", sorted(TERRAINS))
+def test_smoothed_surface_agrees_away_from_edges_and_is_symbolic(kind):
+    terrain = make_terrain(kind)
+    rng = np.random.default_rng(4)
+    xs, ys = rng.uniform(-1.5, 5.5, 400), rng.uniform(-1.8, 1.8, 400)
+    far = terrain.edge_distance(xs, ys) > 5 * terrain.edge_width
+    tol = 1e-3 if kind == "rough" else 1e-4  # rough: triangle interpolation of the analytic surface
+    assert np.abs(terrain.height_smooth(xs[far], ys[far]) - terrain.height(xs[far], ys[far])).max() < tol
+    # the same function evaluates on casadi symbols, with the same values
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    f = ca.Function("h", [x, y], [terrain.height_smooth(x, y)])
+    np.testing.assert_allclose(np.array(f(xs[None], ys[None])).ravel(), terrain.height_smooth(xs, ys), atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", sorted(TERRAINS))
+def test_normals_are_gradients(kind):
+    terrain = make_terrain(kind)
+    rng = np.random.default_rng(5)
+    xs, ys = rng.uniform(-1.5, 5.5, 50), rng.uniform(-1.8, 1.8, 50)
+    eps = 1e-6
+    gx = (terrain.height_smooth(xs + eps, ys) - terrain.height_smooth(xs - eps, ys)) / (2 * eps)
+    gy = (terrain.height_smooth(xs, ys + eps) - terrain.height_smooth(xs, ys - eps)) / (2 * eps)
+    n = np.stack([-gx, -gy, np.ones_like(gx)], -1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    np.testing.assert_allclose(terrain.normal_smooth(xs, ys), n, atol=1e-6)
+    # exact normals: unit length and, away from edges, equal to the smooth ones (rough: to the slope error)
+    exact = terrain.normal(xs, ys)
+    np.testing.assert_allclose(np.linalg.norm(exact, axis=-1), 1.0, atol=1e-12)
+    far = terrain.edge_distance(xs, ys) > 8 * terrain.edge_width  # a gap's tanh tail is steep
+    assert np.abs(exact[far] - n[far]).max() < (0.05 if kind == "rough" else 1e-4)
+
+
+def test_terrain_descriptions_round_trip():
+    for kind in TERRAINS:
+        terrain = make_terrain(kind)
+        assert terrain_from_description(terrain.describe()) == terrain
+
+
+def test_bad_terrain_input():
+    with pytest.raises(UnknownNameError, match="flat, gap, rough, slope, step"):
+        make_terrain("lava")
+    with pytest.raises(ConfigError, match="accepted"):
+        make_terrain("gap", gap_wdth=0.3)
+    with pytest.raises(ConfigError, match="gap_width"):
+        make_terrain("gap", gap_width=-0.1)

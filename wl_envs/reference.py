@@ -1,0 +1,156 @@
+"""References for the envs: the cached TO trajectory of a scenario when one is shipped, else a
+*provisional kinematic reference* (``source: "kinematic"``).
+
+The kinematic reference is not dynamically consistent: the base follows a cubic Hermite curve
+from start to goal pose under a minimum-jerk timing, wheels keep their nominal offsets under the
+base, swings are 10 cm sine bumps placed by the gait's contact schedule, and the contact forces
+split m (a + g) evenly over the wheels in contact. It exists so that the env, the metric and the
+controllers have something to track before the trajectory optimizer (planners/) replaces it.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from wl_envs.errors import TrajectoryFormatError
+from wl_envs.gaits import ContactSchedule, periodic_schedule, terrain_schedule
+from wl_envs.robot.params import LEGS, RobotParams
+from wl_envs.scenarios import SCENARIOS, Scenario
+from wl_envs.terrain import GapTerrain, StepTerrain
+from wl_envs.trajectory import DT, FORMAT_VERSION, Trajectory
+
+SWING_HEIGHT = 0.10  # [m], as the thesis's MPC sets it
+GRAVITY = 9.81
+
+
+def _min_jerk(u: np.ndarray) -> np.ndarray:
+    return u**3 * (10 - 15 * u + 6 * u * u)
+
+
+def _planar_path(scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Base (x, y) and yaw along a Hermite curve timed by a minimum-jerk profile."""
+    p0, p1 = np.array(scenario.start_xy), np.array(scenario.goal_xy)
+    scale = max(scenario.distance, 1e-6)
+    m0 = scale * np.array([np.cos(scenario.start_yaw), np.sin(scenario.start_yaw)])
+    m1 = scale * np.array([np.cos(scenario.goal_yaw), np.sin(scenario.goal_yaw)])
+    u = _min_jerk(np.clip(t / scenario.duration, 0.0, 1.0))[:, None]
+    h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+    xy = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
+    d00, d10, d01, d11 = 6 * u**2 - 6 * u, 3 * u**2 - 4 * u + 1, -6 * u**2 + 6 * u, 3 * u**2 - 2 * u
+    tangent = d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1
+    if scenario.distance < 1e-6:
+        yaw = scenario.start_yaw + (scenario.goal_yaw - scenario.start_yaw) * u[:, 0]
+    else:
+        yaw = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
+    return xy, yaw
+
+
+def _wheel_xy(xy: np.ndarray, yaw: np.ndarray, params: RobotParams) -> np.ndarray:
+    """Wheel (x, y) at the nominal offsets under the base. Shape (T, 4, 2)."""
+    offsets = np.array([params.nominal_wheel_centre_B(leg)[:2] for leg in LEGS])  # (4, 2)
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    wx = xy[:, None, 0] + c * offsets[None, :, 0] - s * offsets[None, :, 1]
+    wy = xy[:, None, 1] + s * offsets[None, :, 0] + c * offsets[None, :, 1]
+    return np.stack([wx, wy], axis=-1)
+
+
+def contact_schedule(scenario: Scenario, params: RobotParams) -> ContactSchedule:
+    """The scenario's gait as a contact schedule, placed on its kinematic base path."""
+    if scenario.gait in ("gap_jump", "stair_step"):
+        terrain = scenario.terrain
+        if isinstance(terrain, GapTerrain):
+            feature = (terrain.gap_start, terrain.gap_end)
+        elif isinstance(terrain, StepTerrain):
+            feature = (terrain.step_x, terrain.step_x)
+        else:
+            raise TrajectoryFormatError(f"gait {scenario.gait!r} needs a gap or step terrain, got {terrain.kind!r}")
+
+        def wheel_x(times):
+            xy, yaw = _planar_path(scenario, times)
+            return _wheel_xy(xy, yaw, params)[..., 0]
+
+        return terrain_schedule(scenario.gait, scenario.duration, wheel_x, feature)
+    return periodic_schedule(scenario.gait, scenario.duration)
+
+
+def kinematic_reference(scenario: Scenario, params: RobotParams) -> Trajectory:
+    """The provisional kinematic reference of `scenario` (see the module docstring)."""
+    n = round(scenario.duration / DT) + 1
+    t = np.arange(n) * DT
+    terrain = scenario.terrain
+    schedule = contact_schedule(scenario, params)
+    contact = schedule.contact(t)
+    xy, yaw = _planar_path(scenario, t)
+    wxy = _wheel_xy(xy, yaw, params)
+
+    ground = np.asarray(terrain.height_smooth(wxy[..., 0], wxy[..., 1]))  # (T, 4)
+    wz = ground.copy()
+    for i in range(len(LEGS)):
+        for t0, t1 in schedule.swings(i):
+            k0, k1 = round(t0 / DT), round(t1 / DT)
+            if k1 <= k0:
+                continue
+            s = (t[k0 : k1 + 1] - t[k0]) / max(t[k1] - t[k0], 1e-9)
+            blend = 3 * s**2 - 2 * s**3
+            h0, h1 = ground[k0, i], ground[k1, i]
+            wz[k0 : k1 + 1, i] = h0 + (h1 - h0) * blend + SWING_HEIGHT * np.sin(np.pi * s)
+            ground[k0 : k1 + 1, i] = h0 + (h1 - h0) * blend  # the base follows the support, not the bump
+    wheel_pos = np.concatenate([wxy, wz[..., None]], axis=-1)
+
+    base_pos = np.column_stack([xy, ground.mean(axis=1) + params.nominal_base_height])
+    wheelbase = 2 * params.nominal_wheel_centre_B("LF")[0]
+    pitch = -np.arctan2(ground[:, :2].mean(axis=1) - ground[:, 2:].mean(axis=1), wheelbase)
+    base_euler = np.column_stack([np.zeros(n), pitch, yaw])
+
+    def rate(x):
+        return np.gradient(x, DT, axis=0, edge_order=2)
+
+    base_vel, base_euler_rate, wheel_vel = rate(base_pos), rate(base_euler), rate(wheel_pos)
+    base_vel[0] = base_vel[-1] = 0.0
+    acc = rate(base_vel)
+    total = params.total_mass * (acc + np.array([0.0, 0.0, GRAVITY]))
+    n_contact = np.maximum(contact.sum(axis=1, keepdims=True), 1)
+    wheel_force = np.where(contact[..., None], total[:, None, :] / n_contact[..., None], 0.0)
+
+    start_pos, start_euler = scenario.start_pose(params)
+    goal_pos, goal_euler = scenario.goal_pose(params)
+    meta = {
+        "scenario": scenario.name,
+        "terrain": terrain.describe(),
+        "gait": scenario.gait,
+        "contact_schedule": schedule.describe(),
+        "mass": params.total_mass,
+        "inertia": np.diag(params.base_inertia).tolist(),
+        "mu": terrain.friction,
+        "wheel_radius": params.wheel_radius,
+        "start_pos": start_pos.tolist(),
+        "start_euler": start_euler.tolist(),
+        "goal_pos": goal_pos.tolist(),
+        "goal_euler": goal_euler.tolist(),
+        "duration": scenario.duration,
+        "source": "kinematic",
+        "format_version": FORMAT_VERSION,
+        "solver": {},
+    }
+    return Trajectory(
+        t, base_pos, base_vel, base_euler, base_euler_rate, wheel_pos, wheel_vel, wheel_force, contact, meta
+    )
+
+
+def cached_reference_path(name: str) -> Path:
+    """Where the shipped reference of a registered scenario lives (it may not exist)."""
+    return Path(str(resources.files("wl_envs") / "data" / "references" / f"{name}.npz"))
+
+
+def load_reference(scenario: Scenario, params: RobotParams) -> Trajectory:
+    """The shipped (TO) reference of a registered, unmodified scenario when one exists and was
+    planned for this robot's mass; otherwise the provisional kinematic reference."""
+    path = cached_reference_path(scenario.name)
+    if scenario.name in SCENARIOS and SCENARIOS[scenario.name] == scenario and path.exists():
+        trajectory = Trajectory.load(path)
+        if abs(trajectory.meta["mass"] - params.total_mass) < 1e-9:
+            return trajectory
+    return kinematic_reference(scenario, params)

@@ -1,0 +1,210 @@
+"""Generate the robot's MJCF from `RobotParams`: the one file both MuJoCo and pinocchio load.
+
+The robot file holds the kinematic tree, inertias, joint limits, armature, damping, collision and
+visual geoms and 16 torque motors (`<motor>`, ctrl in N m). The scene (terrain, light, the
+physics options of the env) is added on top of a spec loaded from this same file
+(`wl_envs.scene`), so the simulated robot and the controllers' pinocchio model cannot drift apart.
+
+Collision model (measured choice, see shared/WHEELS.md): each wheel collides as a *sphere* of the
+wheel radius: a cylinder gives one edge contact that jumps sideways when the wheel tilts. Only
+wheels and the base collide, and only with the terrain (contype 1 / conaffinity 2 for the robot,
+contype 2 / conaffinity 1 for terrain geoms); legs are visual only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from wl_envs.robot.params import LEGS, RobotParams, disc_inertia, leg_signs, rod_inertia
+
+ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 2
+TERRAIN_CONTYPE, TERRAIN_CONAFFINITY = 2, 1
+ROOT_JOINT = "root"
+BASE_BODY = "base"
+
+_GEOM = mujoco.mjtGeom
+_Y_AXIS_QUAT = (np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0)  # rotates a cylinder's z axis onto y
+
+
+def _visual(body, **kwargs):
+    return body.add_geom(contype=0, conaffinity=0, group=2, density=0, **kwargs)
+
+
+def _limb(body, length: float, radius: float, rgba) -> None:
+    _visual(body, type=_GEOM.mjGEOM_CAPSULE, fromto=[0, 0, 0, 0, 0, -length], size=[radius, 0, 0], rgba=rgba)
+
+
+def build_robot_spec(params: RobotParams) -> mujoco.MjSpec:
+    """The robot alone as an `MjSpec` (no terrain, no options beyond the compiler's)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "wheeled_quadruped"
+    spec.compiler.degree = False
+    grey, dark, accent = [0.55, 0.57, 0.6, 1], [0.1, 0.1, 0.12, 1], [0.85, 0.35, 0.1, 1]
+
+    base = spec.worldbody.add_body(name=BASE_BODY, pos=[0, 0, params.nominal_base_height])
+    base.add_freejoint(name=ROOT_JOINT)
+    base.mass = params.base_mass
+    base.ipos = [0, 0, 0]
+    base.inertia = list(params.base_inertia)
+    base.explicitinertial = True
+    half = [s / 2 for s in params.base_size]
+    base.add_geom(
+        name="base_collision",
+        type=_GEOM.mjGEOM_BOX,
+        size=half,
+        rgba=accent,
+        contype=ROBOT_CONTYPE,
+        conaffinity=ROBOT_CONAFFINITY,
+        density=0,
+        group=2,
+    )
+    base.add_site(name="imu", pos=[0, 0, 0], size=[0.01, 0, 0])
+
+    r = params.link_radius
+    for leg in LEGS:
+        sx, sy = leg_signs(leg)
+        hip_pos = [sx * params.hip_pos[0], sy * params.hip_pos[1], params.hip_pos[2]]
+        hfe_pos = [sx * params.hfe_offset[0], sy * params.hfe_offset[1], params.hfe_offset[2]]
+
+        hip = base.add_body(name=f"{leg}_HIP", pos=hip_pos)
+        hip.mass = params.hip_mass
+        hip.ipos = [p / 2 for p in hfe_pos]
+        hip.inertia = list(rod_inertia(params.hip_mass, float(np.linalg.norm(hfe_pos)), r))
+        hip.explicitinertial = True
+        hip.add_joint(
+            name=f"{leg}_HAA",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[1, 0, 0],
+            range=list(params.joint_range(leg, "HAA")),
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            armature=params.leg_armature,
+            damping=params.leg_damping,
+        )
+        _visual(hip, type=_GEOM.mjGEOM_CAPSULE, fromto=[0, 0, 0, *hfe_pos], size=[r, 0, 0], rgba=dark)
+
+        thigh = hip.add_body(name=f"{leg}_THIGH", pos=hfe_pos)
+        thigh.mass = params.thigh_mass
+        thigh.ipos = [0, 0, -params.thigh_length / 2]
+        thigh.inertia = list(rod_inertia(params.thigh_mass, params.thigh_length, r))
+        thigh.explicitinertial = True
+        thigh.add_joint(
+            name=f"{leg}_HFE",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 1, 0],
+            range=list(params.joint_range(leg, "HFE")),
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            armature=params.leg_armature,
+            damping=params.leg_damping,
+        )
+        _limb(thigh, params.thigh_length, r, grey)
+
+        shank = thigh.add_body(name=f"{leg}_SHANK", pos=[0, 0, -params.thigh_length])
+        shank.mass = params.shank_mass
+        shank.ipos = [0, 0, -params.shank_length / 2]
+        shank.inertia = list(rod_inertia(params.shank_mass, params.shank_length, 0.6 * r))
+        shank.explicitinertial = True
+        shank.add_joint(
+            name=f"{leg}_KFE",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 1, 0],
+            range=list(params.joint_range(leg, "KFE")),
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            armature=params.leg_armature,
+            damping=params.leg_damping,
+        )
+        _limb(shank, params.shank_length, 0.6 * r, grey)
+        _visual(
+            shank,
+            type=_GEOM.mjGEOM_CAPSULE,
+            fromto=[0, 0, -params.shank_length, 0, sy * params.wheel_offset_y, -params.shank_length],
+            size=[0.5 * r, 0, 0],
+            rgba=dark,
+        )
+
+        wheel = shank.add_body(name=f"{leg}_WHEEL", pos=[0, sy * params.wheel_offset_y, -params.shank_length])
+        wheel.mass = params.wheel_mass
+        wheel.ipos = [0, 0, 0]
+        wheel.inertia = list(disc_inertia(params.wheel_mass, params.wheel_radius, params.wheel_width))
+        wheel.explicitinertial = True
+        wheel.add_joint(
+            name=f"{leg}_WHEEL",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 1, 0],
+            limited=mujoco.mjtLimited.mjLIMITED_FALSE,
+            armature=params.wheel_armature,
+            damping=params.wheel_damping,
+        )
+        wheel.add_geom(
+            name=f"{leg}_wheel_collision",
+            type=_GEOM.mjGEOM_SPHERE,
+            size=[params.wheel_radius, 0, 0],
+            contype=ROBOT_CONTYPE,
+            conaffinity=ROBOT_CONAFFINITY,
+            condim=3,
+            density=0,
+            group=3,
+            solref=[0.005, 1.0],
+        )
+        _visual(
+            wheel,
+            type=_GEOM.mjGEOM_CYLINDER,
+            quat=list(_Y_AXIS_QUAT),
+            size=[params.wheel_radius, params.wheel_width / 2, 0],
+            rgba=dark,
+        )
+        _visual(
+            wheel,
+            type=_GEOM.mjGEOM_BOX,
+            size=[0.8 * params.wheel_radius, params.wheel_width / 2 + 0.002, 0.01],
+            rgba=accent,
+        )  # a spoke, so that spin is visible
+
+    for leg in LEGS:
+        for joint in ("HAA", "HFE", "KFE"):
+            limit = params.leg_torque_limit
+            spec.add_actuator(
+                name=f"{leg}_{joint}",
+                target=f"{leg}_{joint}",
+                trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                ctrlrange=[-limit, limit],
+                ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            )
+        limit = params.wheel_torque_limit
+        spec.add_actuator(
+            name=f"{leg}_WHEEL",
+            target=f"{leg}_WHEEL",
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            ctrlrange=[-limit, limit],
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        )
+    return spec
+
+
+def robot_mjcf(params: RobotParams) -> str:
+    """The robot's MJCF as text."""
+    return build_robot_spec(params).to_xml()
+
+
+def robot_mjcf_path(params: RobotParams, cache_dir: str | os.PathLike | None = None) -> Path:
+    """Write the robot's MJCF to a file keyed by its content and return the path.
+
+    Pinocchio's MJCF parser takes a path only, so the file is the handover point between the
+    two models. Written atomically; reused when it exists.
+    """
+    xml = robot_mjcf(params)
+    digest = hashlib.sha256(xml.encode()).hexdigest()[:16]
+    folder = Path(cache_dir) if cache_dir is not None else Path(tempfile.gettempdir()) / "wl_envs_models"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"robot_{digest}.xml"
+    if not path.exists():
+        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".xml.tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(xml)
+        os.replace(tmp, path)
+    return path
