@@ -8,7 +8,9 @@ Prints one table and writes it to ``results/throughput.{json,md}``:
 - env steps/s in ``pd`` mode (50 Hz, 8 physics steps per env step), its raw loop, the overhead;
 - Ant-v5 (random actions) as the familiar yardstick.
 
-Both loops of a pair run the same actions from the same state; episodes are reset when they end.
+Both loops of a pair run the same actions from the same state, in alternating rounds (the overhead
+is the median of the per-round ratios); both restart from the env's initial state at the end of
+each episode (2.4 s), so both simulate the same motions.
 Run: ``python benchmarks/throughput.py [--seconds 3] [--out results]``.
 """
 
@@ -41,6 +43,17 @@ def _rate(fn, seconds: float) -> float:
             return n / elapsed
 
 
+def _interleaved(fn_a, fn_b, seconds: float, rounds: int = 7) -> tuple[float, float, float]:
+    """Rates of two loops measured in alternating rounds (this machine's speed drifts by tens of
+    percent within seconds); returns (median rate a, median rate b, median of the per-round b/a)."""
+    a, b = [], []
+    for _ in range(rounds):
+        a.append(_rate(fn_a, seconds / rounds))
+        b.append(_rate(fn_b, seconds / rounds))
+    ratios = [y / x for x, y in zip(a, b, strict=True)]
+    return float(np.median(a)), float(np.median(b)), float(np.median(ratios))
+
+
 def _holding_action(env: wl_envs.WheeledLeggedEnv) -> np.ndarray:
     """Torques (as actions in [-1, 1]) that hold the standing robot, read off the PD drives."""
     pd = wl_envs.WheeledLeggedEnv(env.scenario, action_mode="pd")
@@ -51,8 +64,8 @@ def _holding_action(env: wl_envs.WheeledLeggedEnv) -> np.ndarray:
     return np.clip(tau / env._ctrl_scale, -1, 1)
 
 
-def _env_pair(mode: str, seconds: float) -> tuple[float, float]:
-    """(env steps/s, raw control-loop steps/s) for one action mode."""
+def _env_pair(mode: str, seconds: float) -> tuple[float, float, float]:
+    """(env steps/s, raw control-loop steps/s, median raw/env ratio) for one action mode."""
     env = gym.make("wl_envs/Drive-v0", action_mode=mode)
     base = env.unwrapped
     action = np.zeros(16) if mode == "pd" else _holding_action(base)
@@ -63,21 +76,25 @@ def _env_pair(mode: str, seconds: float) -> tuple[float, float]:
         if terminated or truncated:
             env.reset()
 
-    env_rate = _rate(env_step, seconds)
-
     m, d = base.model, mujoco.MjData(base.model)
     base.reset(seed=0)
-    d.qpos[:], d.qvel[:], d.act[:] = base.data.qpos, base.data.qvel, base.data.act
+    qpos0, qvel0, act0 = base.data.qpos.copy(), base.data.qvel.copy(), base.data.act.copy()
     ctrl = base._ctrl_offset + base._ctrl_scale * action
-    actuators, nstep = base.index.actuator, base.frame_skip
+    actuators, nstep, episode = base.index.actuator, base.frame_skip, base.max_episode_steps
+    count = [0]
 
     def raw_step():
+        if count[0] % episode == 0:  # the same episodes as the env: restart from its initial state
+            mujoco.mj_resetData(m, d)
+            d.qpos[:], d.qvel[:], d.act[:] = qpos0, qvel0, act0
+            mujoco.mj_forward(m, d)
+        count[0] += 1
         d.ctrl[actuators] = ctrl
         mujoco.mj_step(m, d, nstep=nstep)
 
-    raw_rate = _rate(raw_step, seconds)
+    env_rate, raw_rate, ratio = _interleaved(env_step, raw_step, 2 * seconds)
     env.close()
-    return env_rate, raw_rate
+    return env_rate, raw_rate, ratio
 
 
 def _ant(seconds: float) -> float:
@@ -111,17 +128,17 @@ def main(argv: list[str] | None = None) -> dict:
     d.ctrl[env.index.actuator] = env._ctrl_scale * _holding_action(env)
     raw_mj_step = _rate(lambda: mujoco.mj_step(m, d), args.seconds)
 
-    torque_env, torque_raw = _env_pair("torque", args.seconds)
-    pd_env, pd_raw = _env_pair("pd", args.seconds)
+    torque_env, torque_raw, torque_ratio = _env_pair("torque", args.seconds)
+    pd_env, pd_raw, pd_ratio = _env_pair("pd", args.seconds)
     ant = _ant(args.seconds)
     results = {
         "raw_mj_step_per_s": raw_mj_step,
         "torque_env_steps_per_s": torque_env,
         "torque_raw_loop_steps_per_s": torque_raw,
-        "torque_env_overhead": torque_raw / torque_env - 1,
+        "torque_env_overhead": torque_ratio - 1,
         "pd_env_steps_per_s": pd_env,
         "pd_raw_loop_steps_per_s": pd_raw,
-        "pd_env_overhead": pd_raw / pd_env - 1,
+        "pd_env_overhead": pd_ratio - 1,
         "ant_v5_steps_per_s": ant,
         "pd_env_over_ant": pd_env / ant,
         "mujoco": mujoco.__version__,

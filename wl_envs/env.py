@@ -23,6 +23,7 @@ from wl_envs.trajectory import Trajectory
 CONTROL_RATE_HZ = {"torque": 400.0, "pd": 50.0}
 PREVIEW_S = (0.0, 0.1, 0.2, 0.3)
 _COS_MAX_TILT = math.cos(1.0)
+_TAU = 2 * math.pi
 _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -184,7 +185,8 @@ class WheeledLeggedEnv(gym.Env):
                 np.isin(np.arange(16), WHEEL_JOINT_SLOTS), self.robot.wheel_velocity_limit, pd_action_scale
             )
         # ctrl is written in actuator order; the action is in joint order
-        self._actuator = self.index.actuator
+        identity = np.array_equal(self.index.actuator, np.arange(self.model.nu))
+        self._actuator = slice(None) if identity else self.index.actuator  # a slice is cheaper to write
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(16,), dtype=np.float32)
         sizes = {
@@ -215,10 +217,10 @@ class WheeledLeggedEnv(gym.Env):
                 nq + self.index.qvel_joint[WHEEL_JOINT_SLOTS],
             ]
         )
-        o = self._obs
-        self._obs_views = {name: o[sl] for name, sl in self.obs_slices.items()}
-        self._obs_views["joints"] = o[self.obs_slices["q_legs"].start : self.obs_slices["wheel_speed"].stop]
-        self._obs_views["preview"] = o[self.obs_slices["preview"]].reshape(len(PREVIEW_S), 4)
+        sl = self.obs_slices
+        self._obs_head = self._obs[: sl["q_legs"].start]
+        self._obs_joints = self._obs[sl["q_legs"].start : sl["wheel_speed"].stop]
+        self._obs_tail = self._obs[sl["preview"].start :]
         self._warnings = tuple(self.data.warning[int(w)] for w in _DIVERGENCE_WARNINGS)  # live views
         self._renderer = None
         self._prepare_reference()
@@ -234,7 +236,9 @@ class WheeledLeggedEnv(gym.Env):
         yaw = np.unwrap(ref.base_euler[:, 2])
         self._ref_yaw = np.interp(times, ref.t, yaw)
         idx = np.clip(np.floor(times / (ref.t[1] - ref.t[0]) + 1e-9).astype(int), 0, len(ref.t) - 1)
-        self._ref_contact = ref.contact[idx].astype(np.float32)
+        self._ref_contact_list = ref.contact[idx].astype(float).tolist()
+        k = np.minimum(np.arange(self.max_episode_steps + 1)[:, None] + self._preview_steps[None, :], n - 1)
+        self._ref_preview = np.concatenate([self._ref_pos[k], self._ref_yaw[k][..., None]], axis=-1).tolist()
         self._goal = np.asarray(ref.base_pos[-1])
 
     def _allocate_log(self) -> None:
@@ -329,7 +333,7 @@ class WheeledLeggedEnv(gym.Env):
         }
         if self.render_mode == "human":
             self.render()
-        return self._get_obs(yaw), reward, fell, False, info
+        return self._get_obs(), reward, fell, False, info
 
     def _diverged_step(self):
         """End the episode on a diverged simulation without handing back a non-finite state."""
@@ -394,29 +398,41 @@ class WheeledLeggedEnv(gym.Env):
                     out[hits[0]] += sign * (contact.frame.reshape(3, 3).T @ wrench[:3])
         return out
 
-    def _get_obs(self, yaw: float | None = None) -> np.ndarray:
-        d, v = self.data, self._obs_views
+    def _get_obs(self) -> np.ndarray:
+        """The observation (see the class docstring). Written with Python floats where numpy's
+        per-call overhead on 3- and 4-vectors would dominate: this runs at up to 400 Hz."""
+        d = self.data
         qpos, qvel = d.qpos, d.qvel
         r, rv = self.index.qpos_root, self.index.qvel_root
         k = self._ref_k()
-        if yaw is None:
-            qw, qx, qy, qz = qpos[r + 3 : r + 7].tolist()
-            yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-        v["height"][0] = qpos[r + 2] - self.terrain.height_at(qpos[r], qpos[r + 1])
-        v["quat"][:] = qpos[r + 3 : r + 7]
-        v["lin_vel"][:] = d.xmat[self.index.base_body].reshape(3, 3).T @ qvel[rv : rv + 3]
-        v["ang_vel"][:] = qvel[rv + 3 : rv + 6]
-        v["joints"][:] = np.concatenate((qpos, qvel))[self._joint_gather]
-        c, sn = math.cos(yaw), math.sin(yaw)
-        ks = k + self._preview_steps
-        dp = self._ref_pos[ks] - qpos[r : r + 3]
-        preview = v["preview"]
-        preview[:, 0:2] = dp[:, 0:2] @ np.array(((c, -sn), (sn, c)))
-        preview[:, 2] = dp[:, 2]
-        preview[:, 3] = self._ref_yaw[ks] - yaw
-        preview[:, 3] = (preview[:, 3] + np.pi) % (2 * np.pi) - np.pi
-        v["ref_contact"][:] = self._ref_contact[k]
-        v["phase"][0] = k * self.control_dt / self.reference.duration
+        x, y, z, qw, qx, qy, qz = qpos[r : r + 7].tolist()
+        vx, vy, vz, wx, wy, wz = qvel[rv : rv + 6].tolist()
+        # v_B = R_WB^T v_W with R_WB from the unit quaternion (w, x, y, z)
+        xx, yy, zz, xy, xz, yz, wx_, wy_, wz_ = (
+            qx * qx,
+            qy * qy,
+            qz * qz,
+            qx * qy,
+            qx * qz,
+            qy * qz,
+            qw * qx,
+            qw * qy,
+            qw * qz,
+        )
+        bx = (1 - 2 * (yy + zz)) * vx + 2 * (xy + wz_) * vy + 2 * (xz - wy_) * vz
+        by = 2 * (xy - wz_) * vx + (1 - 2 * (xx + zz)) * vy + 2 * (yz + wx_) * vz
+        bz = 2 * (xz + wy_) * vx + 2 * (yz - wx_) * vy + (1 - 2 * (xx + yy)) * vz
+        self._obs_head[:] = (z - self.terrain.height_at(x, y), qw, qx, qy, qz, bx, by, bz, wx, wy, wz)
+        self._obs_joints[:] = np.concatenate((qpos, qvel))[self._joint_gather]
+        yaw = math.atan2(2 * (wz_ + xy), 1 - 2 * (yy + zz))
+        c, s = math.cos(yaw), math.sin(yaw)
+        tail = []
+        for rx, ry, rz, ryaw in self._ref_preview[k]:
+            dx, dy = rx - x, ry - y
+            tail += (c * dx + s * dy, c * dy - s * dx, rz - z, (ryaw - yaw + math.pi) % _TAU - math.pi)
+        tail += self._ref_contact_list[k]
+        tail.append(k * self.control_dt / self.reference.duration)
+        self._obs_tail[:] = tail
         return self._obs.copy()
 
     # -- scoring -------------------------------------------------------------------------------
