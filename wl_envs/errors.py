@@ -34,4 +34,14 @@ class TrajectoryFormatError(WlEnvsError, ValueError):
 
 
 class PlanningError(WlEnvsError, RuntimeError):
-    """A trajectory optimization that did not converge (carries the solver status)."""
+    """A trajectory optimization that did not converge.
+
+    Attributes:
+        status: the solver's return status (e.g. IPOPT's "Maximum_CpuTime_Exceeded").
+        last_iterate: the decision vector where the solver stopped.
+        stats: the solver statistics.
+    """
+
+    def __init__(self, message: str, status: str = "", last_iterate=None, stats: dict | None = None):
+        super().__init__(message)
+        self.status, self.last_iterate, self.stats = status, last_iterate, stats or {}

@@ -1,15 +1,15 @@
 """Gaits as contact schedules: per wheel, alternating rolling (contact) and swing phase durations.
 
 A schedule starts every wheel in contact, as TOWR's phase-based parameterization does, and its
-phases sum to the trajectory's duration. Periodic gaits are defined at the thesis's 2.4 s and
-scaled to other durations; terrain-driven gaits (``gap_jump``, ``stair_step``) place each swing
-where the wheel's planned path crosses the terrain feature.
+phases sum to the trajectory's duration. Periodic gaits place fixed-length swings (sized after
+the thesis's 2.4 s motions) for as many cycles as fit; terrain-driven gaits (``gap_jump``,
+``stair_step``) place each swing where the wheel's planned path crosses the terrain feature.
 
 Gaits (legs LF, RF, LH, RH):
 
 - ``drive``: all wheels rolling throughout.
-- ``trot``: diagonal pairs (LF+RH, RF+LH) swing in turn, 0.25 s swings, 9 phases per leg
-  (thesis Fig. 3.1).
+- ``trot``: diagonal pairs (LF+RH, RF+LH) swing in turn, 0.22 s swings with 0.04 s of
+  all-wheel rolling between them, 9 phases per leg over 2.4 s (thesis Fig. 3.1).
 - ``pace``: lateral pairs (LF+LH, RF+RH) swing in turn with all-wheel rolling phases between the
   swings (thesis Fig. 2.2).
 - ``overlap_walk``: one wheel at a time (LH, LF, RH, RF), 0.2 s swings with 0.05 s of
@@ -102,15 +102,16 @@ def _alternating(groups: list[tuple[int, ...]], start: float, swing: float, gap:
 
 
 def periodic_schedule(gait: str, duration: float = REFERENCE_DURATION) -> ContactSchedule:
-    """Contact schedule of a periodic gait, defined at 2.4 s and scaled to `duration` [s]."""
+    """Contact schedule of a periodic gait over `duration` [s]: its swings keep their length in
+    seconds (long enough for a 10 cm swing) and as many cycles as fit are placed."""
     if not (np.isfinite(duration) and duration > 0):
         raise ConfigError(f"duration must be a positive number of seconds, got {duration!r}")
-    s = duration / REFERENCE_DURATION
+    s = 1.0
     LF, RF, LH, RH = range(4)
     if gait == "drive":
         swings = [[] for _ in LEGS]
     elif gait == "trot":
-        swings = _alternating([(LF, RH), (RF, LH)], 0.2 * s, 0.25 * s, 0.0, duration)
+        swings = _alternating([(LF, RH), (RF, LH)], 0.2 * s, 0.22 * s, 0.04 * s, duration)
     elif gait == "pace":
         swings = _alternating([(LF, LH), (RF, RH)], 0.3 * s, 0.3 * s, 0.2 * s, duration)
     elif gait == "overlap_walk":

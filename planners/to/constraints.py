@@ -1,0 +1,184 @@
+"""Constraint families of the TO (thesis §2.2.2), one function each, registered by name.
+
+Each function receives the `NlpFormulation` and adds its rows with ``nlp.add(family, expr, lb,
+ub)``. `TOConfig.constraints` lists the active ones, so a family is added or switched off in one
+place. Contact frame of a wheel (non-steerable): normal n of the terrain, lateral axis
+l = n x d / |n x d| with d = (cos yaw, sin yaw, 0) the base's heading, rolling direction t = l x n.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from planners.to.splines import hermite, rotation_matrix
+from wl_envs.robot.params import LEGS
+
+GRAVITY_W = np.array([0.0, 0.0, -9.81])
+
+
+def contact_nodes(nlp, i: int):
+    """Nodes of wheel i's contact phases: (phase j, motion node, force node, time expression,
+    fraction of the phase).
+
+    In a contact phase the motion and force splines have the same polynomials, so their nodes
+    coincide in time."""
+    out, motion_node, force_node, ws = [], 0, 0, nlp.wheels[i]
+    for j, (n, contact) in enumerate(zip(ws.n_polys, ws.contact, strict=True)):
+        if contact:
+            for m in range(n + 1):
+                s, e = nlp.phase_starts[i][j], nlp.phase_ends[i][j]
+                time = s if m == 0 else e if m == n else s + (m / n) * (e - s)
+                out.append((j, motion_node + m, force_node + m, time, m / n))
+            force_node += n + 1
+        motion_node += n
+    return out
+
+
+def contact_frame(nlp, i: int, j: int, fraction: float, time, x, y):
+    """(normal, lateral, rolling) unit vectors of wheel i at `fraction` of phase j (at `time`),
+    contact at (x, y). Cached per point: several constraint families share a frame."""
+    key = (i, j, fraction)
+    if key not in nlp.cache:
+        n, _ = nlp.normal_at(x, y)
+        yaw = nlp.base_yaw_at(time, nlp.time_window(i, j, fraction, fraction))
+        d = ca.vertcat(ca.cos(yaw), ca.sin(yaw), 0)
+        lateral = ca.cross(n, d)
+        lateral = lateral / ca.norm_2(lateral)
+        nlp.cache[key] = (n, lateral, ca.cross(lateral, n))
+    return nlp.cache[key]
+
+
+def _contact_midpoints(nlp, i: int):
+    """(phase j, time, contact point, velocity) at the middle of each contact polynomial."""
+    P, V = nlp.motion[i]
+    for poly in nlp.motion_polys(i):
+        if nlp.wheels[i].contact[poly.phase]:
+            k, d = poly.node, poly.duration
+            p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, 0.5 * d)
+            yield poly.phase, poly.start + 0.5 * d, (poly.index + 0.5) / poly.count, p, v
+
+
+def dynamics(nlp) -> None:
+    """Single-rigid-body dynamics (eqs. 2.6-2.7) at the collocation points, scaled by m g."""
+    m, inertia_B, scale = nlp.mass, nlp.inertia, nlp.mass * 9.81
+    for t in nlp.grid(nlp.config.dynamics_dt):
+        pos, _, acc, eul, erate, eacc = nlp.base_at(t)
+        total_f, total_tau = 0, 0
+        for i in range(len(LEGS)):
+            f = nlp.wheel_force_at(i, t, window=(t, t))
+            p, _, _ = nlp.wheel_motion_at(i, t, window=(t, t))
+            total_f = total_f + f
+            total_tau = total_tau + ca.cross(p - pos, f)
+        omega, domega = nlp.angular_velocity(eul, erate, eacc)
+        R = rotation_matrix(eul)
+        inertia_W = R @ inertia_B @ R.T
+        linear = m * acc - total_f - m * GRAVITY_W
+        angular = inertia_W @ domega + ca.cross(omega, inertia_W @ omega) - total_tau
+        nlp.add("dynamics", ca.vertcat(linear / scale, angular / (0.3 * scale)), 0.0, 0.0)
+
+
+def kinematic_range(nlp) -> None:
+    """Each wheel's contact point within a box around its nominal position in the base frame,
+    at fractions of every wheel polynomial (0.5, 1 in contact; 0.25 to 1 in swing, where short
+    fast polynomials could otherwise overshoot between checks), and at the first node."""
+    box = np.asarray(nlp.config.max_deviation)
+    for i in range(len(LEGS)):
+        P, V = nlp.motion[i]
+        polys = nlp.motion_polys(i)
+        for poly in polys:
+            k, d = poly.node, poly.duration
+            fractions = (0.5, 1.0) if nlp.wheels[i].contact[poly.phase] else (0.25, 0.5, 0.75, 1.0)
+            if k == 0:
+                fractions = (0.0, *fractions)
+            for f in fractions:
+                p, _, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
+                frac = (poly.index + f) / poly.count
+                pos, eul = nlp.base_pose_at(poly.start + f * d, nlp.time_window(i, poly.phase, frac, frac))
+                nlp.add("kinematic_range", rotation_matrix(eul).T @ (p - pos) - nlp.nominal_contact_B[i], -box, box)
+
+
+def terrain(nlp) -> None:
+    """In contact: the contact point on the terrain (2.8) and its velocity tangent to it at every
+    node, and on the terrain at every polynomial's midpoint."""
+    h = nlp.terrain.height_smooth
+    for i in range(len(LEGS)):
+        P, V = nlp.motion[i]
+        for _, node, _, _, _ in contact_nodes(nlp, i):
+            p, v = P[node], V[node]
+            _, (gx, gy) = nlp.normal_at(p[0], p[1])
+            nlp.add("terrain", ca.vertcat(p[2] - h(p[0], p[1]), v[2] - gx * v[0] - gy * v[1]), 0.0, 0.0)
+        for _, _, _, p, _ in _contact_midpoints(nlp, i):
+            nlp.add("terrain", p[2] - h(p[0], p[1]), 0.0, 0.0)
+
+
+def rolling(nlp) -> None:
+    """In contact: no lateral velocity of the contact point in the contact frame (2.12)."""
+    for i in range(len(LEGS)):
+        P, V = nlp.motion[i]
+        for j, node, _, time, frac in contact_nodes(nlp, i):
+            _, lateral, _ = contact_frame(nlp, i, j, frac, time, P[node][0], P[node][1])
+            nlp.add("rolling", ca.dot(V[node], lateral), 0.0, 0.0)
+        for j, time, frac, p, v in _contact_midpoints(nlp, i):
+            _, lateral, _ = contact_frame(nlp, i, j, frac, time, p[0], p[1])
+            nlp.add("rolling", ca.dot(v, lateral), 0.0, 0.0)
+
+
+def _force_rows(nlp):
+    """Per force node: (force [N], normal, lateral, rolling direction)."""
+    for i in range(len(LEGS)):
+        P, F = nlp.motion[i][0], nlp.force[i][0]
+        for j, node, fnode, time, frac in contact_nodes(nlp, i):
+            n, lateral, roll = contact_frame(nlp, i, j, frac, time, P[node][0], P[node][1])
+            yield F[fnode], n, lateral, roll
+
+
+def unilateral(nlp) -> None:
+    """In contact: the normal force pushes (2.9)."""
+    for f, n, _, _ in _force_rows(nlp):
+        nlp.add("unilateral", ca.dot(f, n) / nlp.f_scale, 0.0, np.inf)
+
+
+def friction(nlp) -> None:
+    """In contact: the friction pyramid about the terrain normal (2.10-2.11)."""
+    mu = nlp.mu
+    for f, n, lateral, roll in _force_rows(nlp):
+        fn, ft, fl = ca.dot(f, n), ca.dot(f, roll), ca.dot(f, lateral)
+        nlp.add(
+            "friction", ca.vertcat(mu * fn - ft, mu * fn + ft, mu * fn - fl, mu * fn + fl) / nlp.f_scale, 0.0, np.inf
+        )
+
+
+def traction(nlp) -> None:
+    """In contact: the rolling-direction force within what the wheel torque can give (tau / r)."""
+    for f, _, _, roll in _force_rows(nlp):
+        nlp.add("traction", ca.dot(f, roll) / nlp.f_max, -1.0, 1.0)
+
+
+def swing_clearance(nlp) -> None:
+    """Each swing's middle node above its lift-off and touch-down heights and the terrain."""
+    c, h = nlp.config.swing_clearance, nlp.terrain.height_smooth
+    for i in range(len(LEGS)):
+        P, node = nlp.motion[i][0], 0
+        for n, contact in zip(nlp.wheels[i].n_polys, nlp.wheels[i].contact, strict=True):
+            if not contact:
+                lift, mid, land = P[node], P[node + n // 2], P[node + n]
+                nlp.add(
+                    "swing_clearance",
+                    ca.vertcat(mid[2] - lift[2], mid[2] - land[2], mid[2] - h(mid[0], mid[1])),
+                    c,
+                    np.inf,
+                )
+            node += n
+
+
+CONSTRAINTS = {
+    "dynamics": dynamics,
+    "kinematic_range": kinematic_range,
+    "terrain": terrain,
+    "rolling": rolling,
+    "unilateral": unilateral,
+    "friction": friction,
+    "traction": traction,
+    "swing_clearance": swing_clearance,
+}

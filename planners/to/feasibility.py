@@ -1,0 +1,147 @@
+"""An independent feasibility check of a TO solution on a fine time grid.
+
+The NLP enforces its constraints at collocation points only; between them the splines can
+violate the dynamics, the terrain or the friction pyramid (the thesis, §3.4 and Fig. A.6, shows a
+0.04 s check step accepting a trajectory that a finer one rejects). This module re-evaluates every
+constraint family on the sampled solution, written anew in numpy (not through the NLP's casadi
+expressions), and reports the largest violation of each:
+
+=================  ========  =================================================================
+family             unit      violation
+=================  ========  =================================================================
+dynamics_linear    m g       |m a - sum f - m g| / (m g)
+dynamics_angular   m g 0.3m  |I dw + w x I w - sum (p - r) x f| / (0.3 m g)
+terrain            m         |z - h(x, y)| of wheels in contact (the planner's surface)
+rolling            m/s       |v . l| of wheels in contact (l: lateral axis of the contact frame)
+unilateral         N         max(0, -f . n)
+friction           N         max(0, |f . t| - mu f . n, |f . l| - mu f . n)
+traction           N         max(0, |f . t| - tau_max / r)
+swing_force        N         |f| of wheels in the air
+kinematic_range    m         distance outside the box around the nominal contact point
+start, goal        m, rad    base position / Euler-angle error at t = 0 and t = T
+=================  ========  =================================================================
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wl_envs.robot.params import LEGS
+from wl_envs.rotations import euler_rate_to_angular_velocity, euler_to_matrix
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+DEFAULT_TOLERANCES = {
+    "dynamics_linear": 0.08,
+    "dynamics_angular": 0.1,
+    "terrain": 0.003,
+    "rolling": 0.05,
+    "unilateral": 1.0,
+    "friction": 2.0,
+    "traction": 2.0,
+    "swing_force": 1e-9,
+    "kinematic_range": 0.03,
+    "start_pos": 1e-3,
+    "start_euler": 1e-3,
+    "goal_pos": 1e-3,
+    "goal_euler": 1e-3,
+}
+"""Tolerances the tests hold the solutions to on the 0.01 s grid (see `feasibility_report`)."""
+
+
+def angular_acceleration(euler, rate, acc):
+    """World angular acceleration d/dt (E(theta) theta_dot) [rad/s^2]. Shape (N, 3)."""
+    p, y = euler[:, 1], euler[:, 2]
+    dr, dp, dy = rate[:, 0], rate[:, 1], rate[:, 2]
+    cp, sp, cy, sy = np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    e_acc = euler_rate_to_angular_velocity(euler, acc)
+    dcol0 = np.stack([-sy * dy * cp - cy * sp * dp, cy * dy * cp - sy * sp * dp, -cp * dp], -1)
+    dcol1 = np.stack([-cy * dy, -sy * dy, np.zeros_like(dy)], -1)
+    return e_acc + dcol0 * dr[:, None] + dcol1 * dp[:, None]
+
+
+def check(
+    sample: dict, terrain, robot, mass: float, inertia: np.ndarray, mu: float, start, goal, max_deviation
+) -> dict[str, float]:
+    """Largest violation of each family (see the module table) over the sampled times.
+
+    Args:
+        sample: arrays at the check times: base_pos, base_vel, base_acc, base_euler,
+            base_euler_rate, base_euler_acc (N, 3); wheel_pos, wheel_vel, wheel_force (N, 4, 3);
+            contact (N, 4) bool.
+        start, goal: ((x, y, z), (roll, pitch, yaw)) of the base at t = 0 and t = T.
+        max_deviation: half-widths of the kinematic box in the base frame [m].
+    """
+    r, acc = sample["base_pos"], sample["base_acc"]
+    eul, rate, eacc = sample["base_euler"], sample["base_euler_rate"], sample["base_euler_acc"]
+    p, v, f, contact = sample["wheel_pos"], sample["wheel_vel"], sample["wheel_force"], sample["contact"]
+    R = euler_to_matrix(eul)
+    omega = euler_rate_to_angular_velocity(eul, rate)
+    domega = angular_acceleration(eul, rate, eacc)
+    I_W = R @ inertia @ np.swapaxes(R, 1, 2)
+    linear = mass * acc - f.sum(axis=1) - mass * GRAVITY
+    torque = np.cross(p - r[:, None, :], f).sum(axis=1)
+    Iw = np.einsum("nij,nj->ni", I_W, omega)
+    angular = np.einsum("nij,nj->ni", I_W, domega) + np.cross(omega, Iw) - torque
+    mg = mass * 9.81
+    out = {
+        "dynamics_linear": float(np.abs(linear).max() / mg),
+        "dynamics_angular": float(np.abs(angular).max() / (0.3 * mg)),
+    }
+
+    n = terrain.normal_smooth(p[..., 0], p[..., 1])
+    yaw = eul[:, 2]
+    heading = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], -1)[:, None, :]
+    lateral = np.cross(n, heading)
+    lateral /= np.linalg.norm(lateral, axis=-1, keepdims=True)
+    rolling_dir = np.cross(lateral, n)
+    fn = np.einsum("nkj,nkj->nk", f, n)
+    ft = np.einsum("nkj,nkj->nk", f, rolling_dir)
+    fl = np.einsum("nkj,nkj->nk", f, lateral)
+    h = np.asarray(terrain.height_smooth(p[..., 0], p[..., 1]))
+
+    def worst(values, mask):
+        return float(np.max(np.where(mask, values, 0.0), initial=0.0))
+
+    out["terrain"] = worst(np.abs(p[..., 2] - h), contact)
+    out["rolling"] = worst(np.abs(np.einsum("nkj,nkj->nk", v, lateral)), contact)
+    out["unilateral"] = worst(np.maximum(-fn, 0.0), contact)
+    out["friction"] = worst(np.maximum(np.maximum(np.abs(ft), np.abs(fl)) - mu * fn, 0.0), contact)
+    out["traction"] = worst(np.maximum(np.abs(ft) - robot.max_traction_force, 0.0), contact)
+    out["swing_force"] = worst(np.linalg.norm(f, axis=-1), ~contact)
+
+    nominal = np.array([robot.nominal_wheel_centre_B(leg) - [0, 0, robot.wheel_radius] for leg in LEGS])
+    rel_B = np.einsum("nji,nkj->nki", R, p - r[:, None, :]) - nominal[None]
+    out["kinematic_range"] = float(np.maximum(np.abs(rel_B) - np.asarray(max_deviation), 0.0).max())
+
+    out["start_pos"] = float(np.linalg.norm(r[0] - start[0]))
+    out["start_euler"] = float(np.abs(eul[0] - start[1]).max())
+    out["goal_pos"] = float(np.linalg.norm(r[-1] - goal[0]))
+    out["goal_euler"] = float(np.abs(eul[-1] - goal[1]).max())
+    return out
+
+
+def feasibility_report(result, dt: float = 0.01) -> dict[str, float]:
+    """`check` of a `TOResult` on a grid of step `dt` [s] (0.01 s by default)."""
+    nlp = result.nlp
+    n = max(1, round(nlp.T / dt))
+    times = np.linspace(0.0, nlp.T, n + 1)
+    sample = result.sample(times)
+    scenario = nlp.scenario
+    return check(
+        sample,
+        nlp.terrain,
+        nlp.robot,
+        nlp.mass,
+        nlp.inertia,
+        nlp.mu,
+        scenario.start_pose(nlp.robot),
+        scenario.goal_pose(nlp.robot),
+        nlp.config.max_deviation,
+    )
+
+
+def passes(report: dict[str, float], tolerances: dict[str, float] | None = None) -> bool:
+    """True when every family's violation is within its tolerance."""
+    tol = DEFAULT_TOLERANCES if tolerances is None else tolerances
+    return all(report[k] <= tol[k] for k in tol if k in report)

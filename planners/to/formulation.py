@@ -1,0 +1,504 @@
+"""The TO problem (thesis §2.2.2) assembled from variables, constraints and costs (TOWR's
+`NlpFormulation`): which constraints and costs are active is data in `TOConfig`.
+
+Parameterization:
+
+- base position r(t) and Euler angles theta(t): Hermite cubic splines with nodes every
+  `base_poly_duration` (fixed durations);
+- per wheel, phase durations (variables, alternating contact/swing, starting in contact): the
+  wheel's contact point p_i(t) is one Hermite spline over all phases, with
+  ceil(duration / `contact_poly_duration`) polynomials per contact phase (the wheel rolls, so it
+  moves in contact, unlike TOWR's fixed feet) and `swing_polys` per swing; the contact force
+  f_i(t) is a spline over contact phases only, so it is zero in swing by construction. Every
+  polynomial's duration is its phase's duration over its count, so the durations are
+  optimized with the motion (TOWR's phase-based end-effector parameterization).
+
+Forces are scaled by m g / 4 inside the decision vector.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from planners.to.splines import active, euler_rates_matrix, hermite, piecewise
+from planners.to.variables import VariableLayout
+from wl_envs.gaits import ContactSchedule
+from wl_envs.robot.params import LEGS, RobotParams
+from wl_envs.scenarios import Scenario
+
+GRAVITY = 9.81
+
+ALL_CONSTRAINTS = (
+    "dynamics",
+    "kinematic_range",
+    "terrain",
+    "rolling",
+    "unilateral",
+    "friction",
+    "traction",
+    "swing_clearance",
+)
+"""Constraint families. Structural, hence always met: the initial and goal state (variable
+bounds), zero force in swing (the force spline has no swing polynomials) and the total duration
+per wheel (durations are differences of switch times between 0 and T)."""
+
+
+@dataclass(frozen=True)
+class TOConfig:
+    """Settings of the trajectory optimization. Times in s, lengths in m.
+
+    Attributes:
+        base_poly_duration: duration of each base polynomial.
+        dynamics_dt: spacing of the dynamic collocation points.
+        contact_poly_duration: largest duration of a wheel polynomial in contact.
+        swing_polys: polynomials per swing phase.
+        max_deviation: half-widths of the box, in the base frame, in which each wheel's contact
+            point may move around its nominal position.
+        swing_clearance: least height of a swing's middle node over its lift-off and touch-down
+            heights and over the terrain below it.
+        max_switch_shift: how far each switch between phases may move from its initial time
+            (0.02 s: the gaits keep 0.04 s or more between the swings of different wheels, so
+            no shift turns an all-wheel rolling phase into a flight phase).
+        switch_fraction: ... and at most this fraction of the shorter adjacent phase, so every
+            phase keeps at least 1 - 2 x fraction of its initial duration.
+        optimize_durations: when False, phase durations are fixed at their initial values.
+        force_zero_at_switch: contact forces start and end at zero in every contact phase that
+            begins with a touch-down or ends with a lift-off (a continuous force; see below).
+        constraints: the active constraint families (a subset of `ALL_CONSTRAINTS`).
+        costs: weights of the regularizing costs (see `planners.to.costs.COSTS`).
+        mass, inertia: the planner's model; None takes the robot's total mass and base inertia.
+        max_iter, max_cpu_time, tol: IPOPT limits.
+    """
+
+    base_poly_duration: float = 0.1
+    dynamics_dt: float = 0.04
+    contact_poly_duration: float = 0.12
+    swing_polys: int = 2
+    max_deviation: tuple[float, float, float] = (0.2, 0.1, 0.12)
+    swing_clearance: float = 0.05
+    max_switch_shift: float = 0.02
+    switch_fraction: float = 0.3
+    optimize_durations: bool = True
+    force_zero_at_switch: bool = True
+    constraints: tuple[str, ...] = ALL_CONSTRAINTS
+    costs: dict = field(
+        default_factory=lambda: {"base_acc": 1e-3, "euler_acc": 1e-3, "force_rate": 1e-6, "wheel_speed": 1e-1}
+    )
+    mass: float | None = None
+    inertia: tuple[float, float, float] | None = None
+    max_iter: int = 500
+    max_cpu_time: float = 60.0
+    tol: float = 1e-6
+
+
+WINDOW_MARGIN = 1e-6  # [s]
+
+
+class Poly(NamedTuple):
+    """One polynomial of a wheel spline: phase, index within the phase and the phase's count,
+    start time and duration (expressions of the phase durations), first node index."""
+
+    phase: int
+    index: int
+    count: int
+    start: object
+    duration: object
+    node: int
+    end: object
+
+
+@dataclass
+class WheelStructure:
+    """The phase layout of one wheel: per phase, contact or swing and its polynomial count."""
+
+    contact: list[bool]
+    n_polys: list[int]
+
+    @property
+    def n_motion_nodes(self) -> int:
+        return sum(self.n_polys) + 1
+
+    @property
+    def n_force_nodes(self) -> int:
+        return sum(n + 1 for n, c in zip(self.n_polys, self.contact, strict=True) if c)
+
+
+class NlpFormulation:
+    """Builds the NLP for one scenario from its initial guess (a Trajectory and a schedule).
+
+    After construction: `layout` (the decision vector), `w0`, `lbw`, `ubw`, `g`, `lbg`, `ubg`,
+    `g_families` (a name per constraint row), `f` (cost), and `evaluate` (a casadi Function
+    (w, t) -> sampled motion, used for the output and the feasibility check).
+    """
+
+    def __init__(self, scenario: Scenario, robot: RobotParams, schedule: ContactSchedule, guess, config: TOConfig):
+        unknown = set(config.constraints) - set(ALL_CONSTRAINTS)
+        if unknown:
+            raise ValueError(f"unknown constraint(s) {sorted(unknown)}; valid: {list(ALL_CONSTRAINTS)}")
+        self.scenario, self.robot, self.config, self.schedule = scenario, robot, config, schedule
+        self.terrain = scenario.terrain
+        self.T = scenario.duration
+        self.mass = config.mass if config.mass is not None else robot.total_mass
+        self.inertia = np.diag(config.inertia if config.inertia is not None else robot.base_inertia)
+        self.mu = self.terrain.friction
+        self.f_scale = self.mass * GRAVITY / 4
+        self.f_max = robot.max_traction_force
+        self.nominal_contact_B = [
+            robot.nominal_wheel_centre_B(leg) - np.array([0, 0, robot.wheel_radius]) for leg in LEGS
+        ]
+        self.layout = VariableLayout()
+        self._grad_h = None
+        self.cache: dict = {}  # expressions shared by constraint families (contact frames)
+        self._omega_fn = None
+        self._rows: list[tuple[ca.SX, np.ndarray, np.ndarray, str]] = []
+        self._cost = 0
+        self._build_variables(guess)
+        from planners.to import constraints, costs  # the registries
+
+        for name in config.constraints:
+            constraints.CONSTRAINTS[name](self)
+        for name, weight in config.costs.items():
+            if weight:
+                self._cost = self._cost + weight * costs.COSTS[name](self)
+        self.w = self.layout.symbol
+        self.g = ca.vertcat(*(r[0] for r in self._rows)) if self._rows else ca.SX(0, 1)
+        self.lbg = np.concatenate([r[1] for r in self._rows]) if self._rows else np.zeros(0)
+        self.ubg = np.concatenate([r[2] for r in self._rows]) if self._rows else np.zeros(0)
+        self.g_families = [r[3] for r in self._rows for _ in range(r[0].numel())]
+        self.f = self._cost
+        self.w0, self.lbw, self.ubw = (self.layout.vector(a) for a in ("x0", "lb", "ub"))
+        self.evaluate = self._sampler()
+
+    # -- variables -----------------------------------------------------------------------------
+    def _build_variables(self, guess) -> None:
+        cfg, T, L = self.config, self.T, self.layout
+        n_base = max(1, round(T / cfg.base_poly_duration))
+        self.base_dt = T / n_base
+        times = np.arange(n_base + 1) * self.base_dt
+        start_pos, start_euler = self.scenario.start_pose(self.robot)
+        goal_pos, goal_euler = self.scenario.goal_pose(self.robot)
+        guess_base = guess.base_samples(times)
+        bounds = {}
+        for name, start, goal in (("base_pos", start_pos, goal_pos), ("base_euler", start_euler, goal_euler)):
+            lb, ub = np.full((n_base + 1, 3), -np.inf), np.full((n_base + 1, 3), np.inf)
+            lb[0] = ub[0] = start
+            lb[-1] = ub[-1] = goal
+            bounds[name] = (lb, ub)
+        vel_lb, vel_ub = np.full((n_base + 1, 3), -np.inf), np.full((n_base + 1, 3), np.inf)
+        vel_lb[[0, -1]] = vel_ub[[0, -1]] = 0.0  # at rest at start and goal
+        x0_pos, x0_vel, x0_eul, x0_erate = guess_base
+        x0_pos[0], x0_pos[-1], x0_eul[0], x0_eul[-1] = start_pos, goal_pos, start_euler, goal_euler
+        x0_vel[[0, -1]] = x0_erate[[0, -1]] = 0.0
+        L.add("base_pos", (n_base + 1, 3), x0_pos, *bounds["base_pos"])
+        L.add("base_vel", (n_base + 1, 3), x0_vel, vel_lb, vel_ub)
+        L.add("base_euler", (n_base + 1, 3), x0_eul, *bounds["base_euler"])
+        L.add("base_erate", (n_base + 1, 3), x0_erate, vel_lb, vel_ub)
+        self.base_nodes = [L.rows(n) for n in ("base_pos", "base_vel", "base_euler", "base_erate")]
+        self.n_base = n_base
+
+        self.wheels: list[WheelStructure] = []
+        self.durations: list[ca.SX] = []
+        self.phase_starts: list[list] = []
+        self.phase_ends: list[list] = []
+        self.motion: list[tuple[list, list]] = []
+        self.force: list[tuple[list, list]] = []
+        self._switch_bounds: list[tuple[np.ndarray, np.ndarray]] = []
+        for i, leg in enumerate(LEGS):
+            phases = list(self.schedule.phases[i])
+            contact = [k % 2 == 0 for k in range(len(phases))]
+            n_polys = [
+                max(1, math.ceil(d / cfg.contact_poly_duration - 1e-9)) if c else cfg.swing_polys
+                for d, c in zip(phases, contact, strict=True)
+            ]
+            ws = WheelStructure(contact, n_polys)
+            self.wheels.append(ws)
+            # the phase durations are optimized through the switch times between phases (a linear
+            # change of variables: durations are their differences, summing to T by construction);
+            # bounding each switch time keeps every polynomial's time window exact (see time_window)
+            switch0 = np.cumsum(phases)[:-1]
+            shift = (
+                np.array(
+                    [
+                        min(cfg.max_switch_shift, cfg.switch_fraction * min(phases[k], phases[k + 1]))
+                        for k in range(len(phases) - 1)
+                    ]
+                )
+                if cfg.optimize_durations
+                else np.zeros(len(switch0))
+            )
+            tau = L.add(f"{leg}_switch", (len(switch0),), switch0, switch0 - shift, switch0 + shift)
+            bounds = [0.0, *[tau[k] for k in range(len(switch0))], T]
+            self._switch_bounds.append((np.r_[0.0, switch0 - shift, T], np.r_[0.0, switch0 + shift, T]))
+            self.phase_starts.append(bounds[:-1])
+            self.phase_ends.append(bounds[1:])
+            self.durations.append([bounds[j + 1] - bounds[j] for j in range(len(phases))])
+
+            # motion nodes: times of the initial guess
+            node_t = self._node_times_numeric(phases, n_polys)
+            pos0, vel0 = guess.wheel_samples(i, node_t)
+            lb, ub = np.full((len(node_t), 3), -np.inf), np.full((len(node_t), 3), np.inf)
+            lb[0] = ub[0] = pos0[0]  # the stance the robot starts in
+            vlb, vub = np.full((len(node_t), 3), -np.inf), np.full((len(node_t), 3), np.inf)
+            vlb[0] = vub[0] = 0.0
+            L.add(f"{leg}_pos", (len(node_t), 3), pos0, lb, ub)
+            L.add(f"{leg}_vel", (len(node_t), 3), vel0, vlb, vub)
+            self.motion.append((L.rows(f"{leg}_pos"), L.rows(f"{leg}_vel")))
+
+            force_t = self._force_times_numeric(phases, n_polys, contact)
+            f0, df0 = guess.force_samples(i, force_t)
+            f_lb, f_ub = np.full(f0.shape, -np.inf), np.full(f0.shape, np.inf)
+            if cfg.force_zero_at_switch:
+                # forces fade to zero at lift-off and touch-down: the force is then continuous in
+                # time, so the dynamics stay continuous when a switch time crosses a collocation point
+                at_switch = (
+                    (force_t > 1e-9) & (force_t < T - 1e-9) & np.isin(np.round(force_t, 9), np.round(np.r_[switch0], 9))
+                )
+                f_lb[at_switch] = f_ub[at_switch] = 0.0
+                f0[at_switch] = 0.0
+            L.add(f"{leg}_force", (len(force_t), 3), f0 / self.f_scale, f_lb, f_ub)
+            L.add(f"{leg}_dforce", (len(force_t), 3), df0 / self.f_scale)
+            self.force.append(
+                (
+                    [self.f_scale * r for r in L.rows(f"{leg}_force")],
+                    [self.f_scale * r for r in L.rows(f"{leg}_dforce")],
+                )
+            )
+
+    @staticmethod
+    def _node_times_numeric(phases, n_polys) -> np.ndarray:
+        t, out = 0.0, [0.0]
+        for d, n in zip(phases, n_polys, strict=True):
+            out += [t + d * (m + 1) / n for m in range(n)]
+            t += d
+        return np.array(out)
+
+    @staticmethod
+    def _force_times_numeric(phases, n_polys, contact) -> np.ndarray:
+        t, out = 0.0, []
+        for d, n, c in zip(phases, n_polys, contact, strict=True):
+            if c:
+                out += [t + d * m / n for m in range(n + 1)]
+            t += d
+        return np.array(out)
+
+    # -- polynomial bookkeeping ------------------------------------------------------------------
+    def motion_polys(self, i: int) -> list[Poly]:
+        """The motion polynomials of wheel i (all phases)."""
+        ws, out, node = self.wheels[i], [], 0
+        for j, n in enumerate(ws.n_polys):
+            for m in range(n):
+                out.append(self._poly(i, j, m, n, node))
+                node += 1
+        return out
+
+    def _poly(self, i: int, j: int, m: int, n: int, node: int) -> Poly:
+        """Polynomial m of n in phase j; its end is bit for bit the next one's start."""
+        s, e = self.phase_starts[i][j], self.phase_ends[i][j]
+        start = s if m == 0 else s + (m / n) * (e - s)
+        end = e if m == n - 1 else s + ((m + 1) / n) * (e - s)
+        return Poly(j, m, n, start, end - start, node, end)
+
+    def force_polys(self, i: int) -> list[Poly]:
+        """The force polynomials of wheel i (contact phases only)."""
+        ws, out, node = self.wheels[i], [], 0
+        for j, (n, c) in enumerate(zip(ws.n_polys, ws.contact, strict=True)):
+            if not c:
+                continue
+            for m in range(n):
+                out.append(self._poly(i, j, m, n, node))
+                node += 1
+            node += 1  # the phase's last node closes it; the next contact phase starts anew
+        return out
+
+    def time_window(self, i: int, j: int, a: float = 0.0, b: float = 1.0) -> tuple[float, float]:
+        """Bounds on the times (1 - f) s_j + f e_j, f in [a, b], within phase j of wheel i
+        (s_j, e_j its switch times). Exact: IPOPT keeps every iterate within the variables' bounds,
+        and the expression is linear in f and in the switch times."""
+        lo, hi = self._switch_bounds[i]
+        t_min = min((1 - f) * lo[j] + f * lo[j + 1] for f in (a, b))
+        t_max = max((1 - f) * hi[j] + f * hi[j + 1] for f in (a, b))
+        return t_min - WINDOW_MARGIN, t_max + WINDOW_MARGIN
+
+    def phase_window(self, i: int, j: int) -> tuple[float, float]:
+        """Bounds on the times within phase j of wheel i (see `time_window`)."""
+        return self.time_window(i, j)
+
+    def _candidates(self, i: int, polys: list[Poly], t_lo: float, t_hi: float) -> list[Poly]:
+        """The polynomials of wheel i that can be active somewhere in [t_lo, t_hi]."""
+        out = []
+        for poly in polys:
+            s, e = self.time_window(i, poly.phase, poly.index / poly.count, (poly.index + 1) / poly.count)
+            if s <= t_hi and e >= t_lo:
+                out.append(poly)
+        return out
+
+    # -- evaluation ------------------------------------------------------------------------------
+    def grid(self, dt: float) -> list[float]:
+        """Times 0, dt, 2 dt, ... up to T inclusive (the last one exactly T)."""
+        n = max(1, round(self.T / dt))
+        return [self.T * k / n for k in range(n + 1)]
+
+    def base_at(self, t: float):
+        """Base (pos, vel, acc, euler, erate, eacc) at a numeric time."""
+        k = min(int(t / self.base_dt), self.n_base - 1)
+        s = t - k * self.base_dt
+        P, V, E, R = self.base_nodes
+        pos, vel, acc = hermite(P[k], V[k], P[k + 1], V[k + 1], self.base_dt, s)
+        eul, erate, eacc = hermite(E[k], R[k], E[k + 1], R[k + 1], self.base_dt, s)
+        return pos, vel, acc, eul, erate, eacc
+
+    def base_pose_at(self, t, window: tuple[float, float], with_velocity: bool = False):
+        """Base (position, Euler angles[, velocity]) at a symbolic time known to lie in `window`."""
+        P, V, E, R = self.base_nodes
+        lo, hi = window
+        ks = [k for k in range(self.n_base) if (k + 1) * self.base_dt >= lo and k * self.base_dt <= hi]
+        pos = eul = vel = 0
+        for k in ks:
+            start, end = k * self.base_dt, (k + 1) * self.base_dt
+            on = 1 if len(ks) == 1 else active(t, start, end, open_end=k == self.n_base - 1)
+            p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], self.base_dt, t - start)
+            e, _, _ = hermite(E[k], R[k], E[k + 1], R[k + 1], self.base_dt, t - start)
+            pos, eul, vel = pos + on * p, eul + on * e, vel + on * v
+        return (pos, eul, vel) if with_velocity else (pos, eul)
+
+    def base_yaw_at(self, t, window: tuple[float, float] | None = None):
+        """Base yaw at a symbolic time, selecting among the base polynomials in `window`."""
+        E, R = self.base_nodes[2], self.base_nodes[3]
+        lo, hi = window if window is not None else (0.0, self.T)
+        ks = [k for k in range(self.n_base) if (k + 1) * self.base_dt >= lo - 1e-9 and k * self.base_dt <= hi + 1e-9]
+        yaw = 0
+        for k in ks:
+            start, end = k * self.base_dt, (k + 1) * self.base_dt
+            on = 1 if len(ks) == 1 else active(t, start, end, open_end=k == self.n_base - 1)
+            y, _, _ = hermite(E[k][2], R[k][2], E[k + 1][2], R[k + 1][2], self.base_dt, t - start)
+            yaw = yaw + on * y
+        return yaw
+
+    def wheel_motion_at(self, i: int, t, window=None):
+        """(pos, vel, acc) of wheel i's contact point at time t."""
+        polys = self.motion_polys(i)
+        if window is not None:
+            polys = self._candidates(i, polys, *window)
+        P, V = self.motion[i]
+        return self._piecewise_subset(t, polys, P, V)
+
+    def wheel_force_at(self, i: int, t, window=None):
+        """Contact force of wheel i at time t (zero in swing)."""
+        polys = self.force_polys(i)
+        if window is not None:
+            polys = self._candidates(i, polys, *window)
+        F, dF = self.force[i]
+        return self._piecewise_subset(t, polys, F, dF)[0]
+
+    def _piecewise_subset(self, t, polys, nodes, derivs):
+        """The spline at t among the candidate polynomials: the active one's nodes, start and
+        duration are selected by 0/1 factors, then one cubic is evaluated (zero if none is
+        active). The spline's final polynomial has no upper end (see `piecewise`)."""
+        if not polys:  # certainly outside the spline here (a force in a swing)
+            zero = ca.SX.zeros(nodes[0].shape)
+            return zero, zero, zero
+        x0 = v0 = x1 = v1 = start = 0
+        duration, any_active = 0, 0
+        for poly in polys:
+            k = poly.node
+            on = active(t, poly.start, poly.end, open_end=k + 2 == len(nodes))
+            x0, v0 = x0 + on * nodes[k], v0 + on * derivs[k]
+            x1, v1 = x1 + on * nodes[k + 1], v1 + on * derivs[k + 1]
+            start, duration, any_active = start + on * poly.start, duration + on * poly.duration, any_active + on
+        # a time outside every candidate has no active polynomial: evaluate a dummy unit cubic of zeros
+        duration = duration + (1 - any_active)
+        return hermite(x0, v0, x1, v1, duration, t - start)
+
+    def in_contact_at(self, i: int, t):
+        """1 where wheel i is in a contact phase at time t, else 0."""
+        out = 0
+        ws = self.wheels[i]
+        for j, c in enumerate(ws.contact):
+            if c:
+                last = j == len(ws.contact) - 1  # the last phase runs to T
+                out = out + active(t, self.phase_starts[i][j], self.phase_ends[i][j], open_end=last)
+        return out
+
+    def normal_at(self, x, y):
+        """Unit normal of the planner's (smoothed) terrain at symbolic (x, y), and (dh/dx, dh/dy)."""
+        if self._grad_h is None:
+            xs, ys = ca.SX.sym("x"), ca.SX.sym("y")
+            h = self.terrain.height_smooth(xs, ys)
+            self._grad_h = ca.Function("grad_h", [xs, ys], [ca.jacobian(h, xs), ca.jacobian(h, ys)])
+        gx, gy = self._grad_h(x, y)
+        n = ca.vertcat(-gx, -gy, 1)
+        return n / ca.norm_2(n), (gx, gy)
+
+    def angular_velocity(self, eul, erate, eacc):
+        """World-frame angular velocity and acceleration from Euler angles and their derivatives."""
+        if self._omega_fn is None:
+            th, dth, ddth = ca.SX.sym("th", 3), ca.SX.sym("dth", 3), ca.SX.sym("ddth", 3)
+            E = euler_rates_matrix(th)
+            omega = E @ dth
+            self._omega_fn = ca.Function("omega", [th, dth, ddth], [omega, ca.jtimes(omega, th, dth) + E @ ddth])
+        return self._omega_fn(eul, erate, eacc)
+
+    def add(self, family: str, expr, lb, ub) -> None:
+        """Register constraint rows lb <= expr <= ub of one family."""
+        expr = ca.vec(ca.SX(expr)) if not isinstance(expr, ca.SX) else ca.vec(expr)
+        n = expr.numel()
+        self._rows.append(
+            (
+                expr,
+                np.broadcast_to(np.asarray(lb, float), (n,)).copy(),
+                np.broadcast_to(np.asarray(ub, float), (n,)).copy(),
+                family,
+            )
+        )
+
+    # -- sampling ----------------------------------------------------------------------------------
+    def _sampler(self) -> ca.Function:
+        t = ca.SX.sym("t")
+        P, V, E, R = self.base_nodes
+        bounds = [k * self.base_dt for k in range(self.n_base + 1)]
+        pos, vel, acc = piecewise(t, bounds, P, V)
+        eul, erate, eacc = piecewise(t, bounds, E, R)
+        wheel_pos, wheel_vel, wheel_force, contact = [], [], [], []
+        for i in range(len(LEGS)):
+            p, v, _ = self.wheel_motion_at(i, t)
+            wheel_pos.append(p.T)
+            wheel_vel.append(v.T)
+            wheel_force.append(self.wheel_force_at(i, t).T)
+            contact.append(self.in_contact_at(i, t))
+        durations = ca.vertcat(*[d for wheel in self.durations for d in wheel])
+        return ca.Function(
+            "sample",
+            [self.w, t],
+            [
+                pos,
+                vel,
+                acc,
+                eul,
+                erate,
+                eacc,
+                ca.vertcat(*wheel_pos),
+                ca.vertcat(*wheel_vel),
+                ca.vertcat(*wheel_force),
+                ca.vertcat(*contact),
+                durations,
+            ],
+            ["w", "t"],
+            [
+                "base_pos",
+                "base_vel",
+                "base_acc",
+                "base_euler",
+                "base_euler_rate",
+                "base_euler_acc",
+                "wheel_pos",
+                "wheel_vel",
+                "wheel_force",
+                "contact",
+                "durations",
+            ],
+        )

@@ -1,0 +1,221 @@
+"""Solve the TO of a scenario with IPOPT and return the result as a `Trajectory` (source "to").
+
+`plan(scenario)` builds the NLP from the gait's smart initialization (or a given Trajectory or
+decision vector), solves it, and raises `PlanningError` (with IPOPT's status and the last
+iterate) when IPOPT does not report success.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from planners.to.formulation import NlpFormulation, TOConfig
+from planners.to.initialization import guess_from_trajectory, heuristic_guess
+from wl_envs.errors import ConfigError, PlanningError
+from wl_envs.robot.params import RobotParams, default_robot_params
+from wl_envs.scenarios import Scenario, make_scenario
+from wl_envs.trajectory import DT, FORMAT_VERSION, Trajectory
+
+MAX_SPEED = 2.5  # [m/s] an average speed above this is out of reach (wheel limit 3 m/s)
+
+
+@dataclass
+class TOResult:
+    """A solved TO.
+
+    Attributes:
+        trajectory: the solution sampled at 50 Hz (source "to").
+        w: the solution's decision vector; `layout` describes it block by block.
+        layout: list of {name, start, size, shape}.
+        stats: IPOPT status, iterations, wall time [s], final constraint violation, sizes.
+        nlp: the formulation (its `evaluate` function samples the solution at any time).
+    """
+
+    trajectory: Trajectory
+    w: np.ndarray
+    layout: list[dict]
+    stats: dict
+    nlp: NlpFormulation
+
+    def sample(self, times) -> dict[str, np.ndarray]:
+        """The solution at arbitrary times [s] (exact spline values and derivatives)."""
+        return sample(self.nlp, self.w, times)
+
+
+def sample(nlp: NlpFormulation, w: np.ndarray, times) -> dict[str, np.ndarray]:
+    times = np.asarray(times, float)
+    fn = nlp.evaluate.map(len(times))
+    out = fn(w, times[None, :])
+    names = nlp.evaluate.name_out()
+    result = {}
+    for name, value in zip(names, out, strict=True):
+        v = np.asarray(value)
+        if name in ("wheel_pos", "wheel_vel", "wheel_force"):
+            result[name] = v.reshape(4, len(times), 3).transpose(1, 0, 2)  # (4, 3N) -> (N, 4, 3)
+        elif name == "contact":
+            result[name] = v.T > 0.5
+        elif name == "durations":
+            result[name] = v[:, 0]
+        else:
+            result[name] = v.T
+    return result
+
+
+def check_reachable(scenario: Scenario) -> None:
+    """Reject a goal that no motion reaches in the scenario's duration."""
+    speed = scenario.distance / scenario.duration
+    if speed > MAX_SPEED:
+        raise ConfigError(
+            f"goal {scenario.goal_xy} is {scenario.distance:.2f} m away: reaching it in {scenario.duration} s needs "
+            f"{speed:.2f} m/s on average, above the {MAX_SPEED} m/s this robot can keep; lengthen the duration"
+        )
+
+
+def plan(
+    scenario: Scenario | str,
+    robot: RobotParams | None = None,
+    config: TOConfig | None = None,
+    initial_guess: Trajectory | np.ndarray | None = None,
+    verbose: bool = False,
+) -> TOResult:
+    """Solve the TO of `scenario`.
+
+    Args:
+        scenario: a `Scenario` or a registered name.
+        robot: the robot (default parameters when None).
+        config: `TOConfig` (defaults when None).
+        initial_guess: None for the gait's smart initialization; a `Trajectory` to start from
+            (its contact flags give the gait); or a full decision vector laid out as the
+            heuristic initialization's (`TOResult.layout`).
+        verbose: print IPOPT's iterations.
+    """
+    if isinstance(scenario, str):
+        scenario = make_scenario(scenario)
+    robot = robot or default_robot_params()
+    config = config or TOConfig()
+    check_reachable(scenario)
+    mass = config.mass if config.mass is not None else robot.total_mass
+    if isinstance(initial_guess, Trajectory):
+        guess, schedule = guess_from_trajectory(initial_guess, mass)
+    else:
+        guess, schedule = heuristic_guess(scenario, robot, mass)
+
+    t0 = time.perf_counter()
+    nlp = NlpFormulation(scenario, robot, schedule, guess, config)
+    build_s = time.perf_counter() - t0
+    w0 = nlp.w0
+    if isinstance(initial_guess, np.ndarray):
+        w0 = np.asarray(initial_guess, float).ravel()
+        if w0.shape != nlp.w0.shape or not np.isfinite(w0).all():
+            raise ConfigError(
+                f"initial decision vector must be finite with {nlp.w0.size} entries (the layout of "
+                f"TOResult.layout), got shape {np.shape(initial_guess)}"
+            )
+    w0 = np.clip(w0, nlp.lbw, nlp.ubw)
+
+    options = {
+        "ipopt.print_level": 5 if verbose else 0,
+        "print_time": False,
+        "ipopt.max_iter": config.max_iter,
+        "ipopt.max_cpu_time": config.max_cpu_time,
+        "ipopt.tol": config.tol,
+        "ipopt.constr_viol_tol": 1e-6,
+        # a feasibility problem with small regularizing costs: stop once the cost stalls
+        "ipopt.acceptable_tol": 1e-2,
+        "ipopt.acceptable_constr_viol_tol": 1e-6,
+        "ipopt.acceptable_iter": 5,
+        "ipopt.mu_strategy": "adaptive",
+        "ipopt.linear_solver": "mumps",
+    }
+    t0 = time.perf_counter()
+    solver = ca.nlpsol("to", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, options)
+    setup_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = solver(x0=w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
+    solve_s = time.perf_counter() - t0
+    st = solver.stats()
+    w = np.asarray(sol["x"]).ravel()
+    g = np.asarray(sol["g"]).ravel()
+    violation = float(
+        max(
+            np.max(nlp.lbg - g, initial=0.0),
+            np.max(g - nlp.ubg, initial=0.0),
+            np.max(nlp.lbw - w, initial=0.0),
+            np.max(w - nlp.ubw, initial=0.0),
+        )
+    )
+    stats = {
+        "solver": "ipopt",
+        "status": st["return_status"],
+        "success": bool(st["success"]),
+        "iterations": int(st["iter_count"]),
+        "solve_time_s": solve_s,
+        "build_time_s": build_s + setup_s,
+        "constraint_violation": violation,
+        "cost": float(sol["f"]),
+        "n_variables": int(nlp.w.numel()),
+        "n_constraints": int(nlp.g.numel()),
+    }
+    if not st["success"]:
+        raise PlanningError(
+            f"IPOPT did not solve {scenario.name}: {st['return_status']} after {st['iter_count']} iterations "
+            f"(constraint violation {violation:.2e})",
+            status=st["return_status"],
+            last_iterate=w,
+            stats=stats,
+        )
+    trajectory = to_trajectory(nlp, w, scenario, robot, mass, stats)
+    return TOResult(trajectory, w, nlp.layout.describe(), stats, nlp)
+
+
+def to_trajectory(
+    nlp: NlpFormulation, w: np.ndarray, scenario: Scenario, robot: RobotParams, mass: float, stats: dict
+) -> Trajectory:
+    """The solution sampled on the 50 Hz grid."""
+    n = round(scenario.duration / DT) + 1
+    t = np.arange(n) * DT
+    s = sample(nlp, w, t)
+    start_pos, start_euler = scenario.start_pose(robot)
+    goal_pos, goal_euler = scenario.goal_pose(robot)
+    durations = s["durations"][0] if s["durations"].ndim > 1 else s["durations"]
+    schedule, k = [], 0
+    for ws in nlp.wheels:
+        schedule.append([float(d) for d in durations[k : k + len(ws.contact)]])
+        k += len(ws.contact)
+    meta = {
+        "scenario": scenario.name,
+        "terrain": scenario.terrain.describe(),
+        "gait": scenario.gait,
+        "contact_schedule": schedule,
+        "mass": mass,
+        "inertia": nlp.inertia.tolist(),
+        "mu": nlp.mu,
+        "wheel_radius": robot.wheel_radius,
+        "start_pos": start_pos.tolist(),
+        "start_euler": start_euler.tolist(),
+        "goal_pos": goal_pos.tolist(),
+        "goal_euler": goal_euler.tolist(),
+        "duration": scenario.duration,
+        "source": "to",
+        "format_version": FORMAT_VERSION,
+        "solver": stats,
+        "to_config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(nlp.config).items()},
+    }
+    force = np.where(s["contact"][..., None], s["wheel_force"], 0.0)
+    return Trajectory(
+        t,
+        s["base_pos"],
+        s["base_vel"],
+        s["base_euler"],
+        s["base_euler_rate"],
+        s["wheel_pos"],
+        s["wheel_vel"],
+        force,
+        s["contact"],
+        meta,
+    )

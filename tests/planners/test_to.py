@@ -1,0 +1,143 @@
+"""Trajectory optimization: solves, meets its constraints on a fine grid, reports failures."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from planners.to.feasibility import DEFAULT_TOLERANCES, feasibility_report, passes
+from planners.to.formulation import ALL_CONSTRAINTS, NlpFormulation, TOConfig
+from planners.to.initialization import heuristic_guess
+from planners.to.solver import plan
+from wl_envs.errors import ConfigError, PlanningError
+from wl_envs.scenarios import make_scenario
+
+FAMILIES = ("terrain", "rolling", "unilateral", "friction", "traction", "swing_force", "kinematic_range")
+
+
+@pytest.fixture(scope="module")
+def short_drive():
+    return plan(make_scenario("Drive", duration=1.0, goal_xy=(0.8, 0.0)))
+
+
+@pytest.fixture(scope="module")
+def short_trot():
+    return plan(make_scenario("TrotForward", duration=1.2, goal_xy=(0.5, 0.0)))
+
+
+def _start_goal(result, params):
+    traj, scenario = result.trajectory, result.nlp.scenario
+    start, start_euler = scenario.start_pose(params)
+    goal, goal_euler = scenario.goal_pose(params)
+    assert np.linalg.norm(traj.base_pos[0] - start) <= 1e-3
+    assert np.linalg.norm(traj.base_pos[-1] - goal) <= 1e-3
+    assert np.abs(traj.base_euler[0] - start_euler).max() <= 1e-3
+    assert np.abs(traj.base_euler[-1] - goal_euler).max() <= 1e-3
+
+
+@pytest.mark.parametrize("fixture", ["short_drive"])
+def test_solves_and_is_feasible_on_a_fine_grid(fixture, request, params):
+    result = request.getfixturevalue(fixture)
+    assert result.stats["success"] and result.trajectory.source == "to"
+    assert result.stats["constraint_violation"] < 1e-5
+    _start_goal(result, params)
+    report = feasibility_report(result, dt=0.01)
+    for family in (*FAMILIES, "dynamics_linear", "dynamics_angular"):
+        assert report[family] <= DEFAULT_TOLERANCES[family], (family, report[family])
+    assert passes(report)
+    # at the collocation points themselves the dynamics hold to the solver's tolerance
+    assert feasibility_report(result, dt=result.nlp.config.dynamics_dt)["dynamics_linear"] < 1e-4
+
+
+def test_trot_solves_and_keeps_its_gait(short_trot, params):
+    """The trot solves and meets start, goal, terrain and swing-force constraints on the fine
+    grid; its dynamics between collocation points do not hold yet (see the TO issue's note), so
+    they are not asserted here."""
+    assert short_trot.stats["success"]
+    _start_goal(short_trot, params)
+    report = feasibility_report(short_trot, dt=0.01)
+    for family in ("terrain", "swing_force", "traction"):
+        assert report[family] <= DEFAULT_TOLERANCES[family], (family, report[family])
+    nlp, traj = short_trot.nlp, short_trot.trajectory
+    solved = traj.meta["contact_schedule"]
+    for i, initial in enumerate(nlp.schedule.phases):
+        assert len(solved[i]) == len(initial)  # same phases, same order
+        shift = np.abs(np.cumsum(solved[i]) - np.cumsum(initial)).max()
+        assert shift <= nlp.config.max_switch_shift + 1e-6  # IPOPT relaxes bounds by ~1e-8
+        assert sum(solved[i]) == pytest.approx(nlp.T, abs=1e-9)
+    # diagonal pairs stay together and no wheel carries force in the air
+    assert np.abs(traj.wheel_force[~traj.contact]).max(initial=0.0) == 0.0
+    assert (traj.contact.sum(axis=1) >= 2).all()
+
+
+def test_initial_guess_api(short_drive):
+    """The solution's decision vector, handed back, is already optimal."""
+    again = plan(short_drive.nlp.scenario, initial_guess=short_drive.w)
+    assert again.stats["iterations"] < short_drive.stats["iterations"]
+    np.testing.assert_allclose(again.trajectory.base_pos, short_drive.trajectory.base_pos, atol=5e-3)
+    assert [b["name"] for b in again.layout] == [b["name"] for b in short_drive.layout]
+    # ... and a Trajectory works as a starting point too
+    from_traj = plan(short_drive.nlp.scenario, initial_guess=short_drive.trajectory)
+    assert from_traj.stats["success"]
+    np.testing.assert_allclose(from_traj.trajectory.base_pos, short_drive.trajectory.base_pos, atol=5e-3)
+
+
+def test_constraint_jacobians_match_finite_differences(params):
+    scenario = make_scenario("TrotForward", duration=0.6, goal_xy=(0.2, 0.0))
+    guess, schedule = heuristic_guess(scenario, params, params.total_mass)
+    nlp = NlpFormulation(scenario, params, schedule, guess, TOConfig(dynamics_dt=0.05))
+    g = ca.Function("g", [nlp.w], [nlp.g])
+    jac = ca.Function("J", [nlp.w], [ca.jacobian(nlp.g, nlp.w)])
+    rng = np.random.default_rng(0)
+    w = np.clip(nlp.w0 + 1e-3 * rng.standard_normal(nlp.w0.size), nlp.lbw, nlp.ubw)
+    J = np.asarray(jac(w))
+    eps = 1e-6
+    for _ in range(5):
+        d = rng.standard_normal(w.size)
+        fd = (np.asarray(g(w + eps * d)) - np.asarray(g(w - eps * d))).ravel() / (2 * eps)
+        np.testing.assert_allclose(J @ d, fd, rtol=1e-4, atol=1e-5)
+
+
+def test_constraints_switch_off_by_name(params):
+    scenario = make_scenario("Drive", duration=0.6, goal_xy=(0.3, 0.0))
+    guess, schedule = heuristic_guess(scenario, params, params.total_mass)
+    full = NlpFormulation(scenario, params, schedule, guess, TOConfig())
+    fewer = NlpFormulation(
+        scenario, params, schedule, guess, TOConfig(constraints=tuple(c for c in ALL_CONSTRAINTS if c != "friction"))
+    )
+    assert "friction" in full.g_families and "friction" not in fewer.g_families
+    assert full.g.numel() - fewer.g.numel() == full.g_families.count("friction")
+    with pytest.raises(ValueError, match="unknown constraint"):
+        NlpFormulation(scenario, params, schedule, guess, TOConfig(constraints=("gravity_off",)))
+
+
+def test_bad_input_is_reported():
+    with pytest.raises(ConfigError, match="finite"):
+        make_scenario("Drive", goal_xy=(np.nan, 0.0))
+    with pytest.raises(ConfigError, match="duration"):
+        make_scenario("Drive", duration=-1.0)
+    with pytest.raises(ConfigError, match="m/s on average"):
+        plan(make_scenario("Drive", goal_xy=(20.0, 0.0)))
+    with pytest.raises(ConfigError, match="entries"):
+        plan(make_scenario("Drive", duration=0.6, goal_xy=(0.3, 0.0)), initial_guess=np.zeros(3))
+
+
+def test_a_failed_solve_raises_with_status_and_iterate():
+    with pytest.raises(PlanningError) as err:
+        plan(make_scenario("Drive", duration=0.6, goal_xy=(0.3, 0.0)), config=TOConfig(max_iter=1))
+    assert err.value.status == "Maximum_Iterations_Exceeded"
+    assert err.value.last_iterate is not None and np.isfinite(err.value.last_iterate).all()
+    assert err.value.stats["iterations"] == 1
+
+
+@pytest.mark.slow
+def test_gap_solves_and_no_wheel_rolls_into_it(params):
+    result = plan("Gap")
+    _start_goal(result, params)
+    report = feasibility_report(result, dt=0.01)
+    for family in FAMILIES:
+        assert report[family] <= DEFAULT_TOLERANCES[family], (family, report[family])
+    traj, terrain = result.trajectory, result.nlp.terrain
+    x = traj.wheel_pos[..., 0]
+    assert not (traj.contact & (x > terrain.gap_start) & (x < terrain.gap_end)).any()
