@@ -8,8 +8,9 @@ the thesis's 2.4 s motions) for as many cycles as fit; terrain-driven gaits (``g
 Gaits (legs LF, RF, LH, RH):
 
 - ``drive``: all wheels rolling throughout.
-- ``trot``: diagonal pairs (LF+RH, RF+LH) swing in turn, 0.22 s swings with 0.04 s of
-  all-wheel rolling between them, 9 phases per leg over 2.4 s (thesis Fig. 3.1).
+- ``trot``: diagonal pairs (LF+RH, RF+LH) swing in turn, 0.2 s swings with 0.08 s of
+  all-wheel rolling between them (the load changes pairs there), 9 phases per leg over 2.4 s
+  (thesis Fig. 3.1).
 - ``pace``: lateral pairs (LF+LH, RF+RH) swing in turn with all-wheel rolling phases between the
   swings (thesis Fig. 2.2).
 - ``overlap_walk``: one wheel at a time (LH, LF, RH, RF), 0.2 s swings with 0.05 s of
@@ -111,7 +112,7 @@ def periodic_schedule(gait: str, duration: float = REFERENCE_DURATION) -> Contac
     if gait == "drive":
         swings = [[] for _ in LEGS]
     elif gait == "trot":
-        swings = _alternating([(LF, RH), (RF, LH)], 0.2 * s, 0.22 * s, 0.04 * s, duration)
+        swings = _alternating([(LF, RH), (RF, LH)], 0.2 * s, 0.2 * s, 0.08 * s, duration)
     elif gait == "pace":
         swings = _alternating([(LF, LH), (RF, RH)], 0.3 * s, 0.3 * s, 0.2 * s, duration)
     elif gait == "overlap_walk":

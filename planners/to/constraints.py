@@ -28,8 +28,9 @@ def contact_nodes(nlp, i: int):
         if contact:
             for m in range(n + 1):
                 s, e = nlp.phase_starts[i][j], nlp.phase_ends[i][j]
-                time = s if m == 0 else e if m == n else s + (m / n) * (e - s)
-                out.append((j, motion_node + m, force_node + m, time, m / n))
+                f = ws.fractions[j][m]
+                time = s if m == 0 else e if m == n else s + f * (e - s)
+                out.append((j, motion_node + m, force_node + m, time, f))
             force_node += n + 1
         motion_node += n
     return out
@@ -56,13 +57,14 @@ def _contact_midpoints(nlp, i: int):
         if nlp.wheels[i].contact[poly.phase]:
             k, d = poly.node, poly.duration
             p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, 0.5 * d)
-            yield poly.phase, poly.start + 0.5 * d, (poly.index + 0.5) / poly.count, p, v
+            yield poly.phase, poly.start + 0.5 * d, 0.5 * (poly.f0 + poly.f1), p, v
 
 
 def dynamics(nlp) -> None:
-    """Single-rigid-body dynamics (eqs. 2.6-2.7) at the collocation points, scaled by m g."""
+    """Single-rigid-body dynamics (eqs. 2.6-2.7) at the collocation points, scaled by m g:
+    a uniform grid plus points around every contact switch, where the forces hand over."""
     m, inertia_B, scale = nlp.mass, nlp.inertia, nlp.mass * 9.81
-    for t in nlp.grid(nlp.config.dynamics_dt):
+    for t in nlp.dynamics_times():
         pos, _, acc, eul, erate, eacc = nlp.base_at(t)
         total_f, total_tau = 0, 0
         for i in range(len(LEGS)):
@@ -93,7 +95,7 @@ def kinematic_range(nlp) -> None:
                 fractions = (0.0, *fractions)
             for f in fractions:
                 p, _, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
-                frac = (poly.index + f) / poly.count
+                frac = poly.f0 + f * (poly.f1 - poly.f0)
                 pos, eul = nlp.base_pose_at(poly.start + f * d, nlp.time_window(i, poly.phase, frac, frac))
                 nlp.add("kinematic_range", rotation_matrix(eul).T @ (p - pos) - nlp.nominal_contact_B[i], -box, box)
 

@@ -37,7 +37,7 @@ def wheel_speed(nlp):
     for i in range(len(LEGS)):
         V = nlp.motion[i][1]
         for poly in nlp.motion_polys(i):
-            frac = poly.index / poly.count
+            frac = poly.f0
             window = nlp.time_window(i, poly.phase, frac, frac)
             _, _, v_base = nlp.base_pose_at(poly.start, window, with_velocity=True)
             total, count = total + ca.sumsqr(V[poly.node] - v_base), count + 1

@@ -54,8 +54,12 @@ class TOConfig:
 
     Attributes:
         base_poly_duration: duration of each base polynomial.
-        dynamics_dt: spacing of the dynamic collocation points.
+        dynamics_dt: spacing of the uniform dynamic collocation points.
+        switch_offsets: offsets of extra collocation points around each contact switch (off by
+            default: with them, the gaits with swings stop converging; see the TO issue's note).
         contact_poly_duration: largest duration of a wheel polynomial in contact.
+        contact_edge_poly: duration of the first and last polynomial of a contact phase (0: all
+            contact polynomials equal).
         swing_polys: polynomials per swing phase.
         max_deviation: half-widths of the box, in the base frame, in which each wheel's contact
             point may move around its nominal position.
@@ -77,7 +81,9 @@ class TOConfig:
 
     base_poly_duration: float = 0.1
     dynamics_dt: float = 0.04
+    switch_offsets: tuple[float, ...] = ()
     contact_poly_duration: float = 0.12
+    contact_edge_poly: float = 0.0
     swing_polys: int = 2
     max_deviation: tuple[float, float, float] = (0.2, 0.1, 0.12)
     swing_clearance: float = 0.05
@@ -110,22 +116,21 @@ class Poly(NamedTuple):
     duration: object
     node: int
     end: object
+    f0: float
+    f1: float
 
 
 @dataclass
 class WheelStructure:
-    """The phase layout of one wheel: per phase, contact or swing and its polynomial count."""
+    """The phase layout of one wheel: per phase, contact or swing, and the cumulative fractions
+    of the phase at which its polynomials join (0, ..., 1)."""
 
     contact: list[bool]
-    n_polys: list[int]
+    fractions: list[list[float]]
 
     @property
-    def n_motion_nodes(self) -> int:
-        return sum(self.n_polys) + 1
-
-    @property
-    def n_force_nodes(self) -> int:
-        return sum(n + 1 for n, c in zip(self.n_polys, self.contact, strict=True) if c)
+    def n_polys(self) -> list[int]:
+        return [len(f) - 1 for f in self.fractions]
 
 
 class NlpFormulation:
@@ -211,11 +216,7 @@ class NlpFormulation:
         for i, leg in enumerate(LEGS):
             phases = list(self.schedule.phases[i])
             contact = [k % 2 == 0 for k in range(len(phases))]
-            n_polys = [
-                max(1, math.ceil(d / cfg.contact_poly_duration - 1e-9)) if c else cfg.swing_polys
-                for d, c in zip(phases, contact, strict=True)
-            ]
-            ws = WheelStructure(contact, n_polys)
+            ws = WheelStructure(contact, [self._fractions(d, c) for d, c in zip(phases, contact, strict=True)])
             self.wheels.append(ws)
             # the phase durations are optimized through the switch times between phases (a linear
             # change of variables: durations are their differences, summing to T by construction);
@@ -239,7 +240,7 @@ class NlpFormulation:
             self.durations.append([bounds[j + 1] - bounds[j] for j in range(len(phases))])
 
             # motion nodes: times of the initial guess
-            node_t = self._node_times_numeric(phases, n_polys)
+            node_t = self._node_times_numeric(i, phases)
             pos0, vel0 = guess.wheel_samples(i, node_t)
             lb, ub = np.full((len(node_t), 3), -np.inf), np.full((len(node_t), 3), np.inf)
             lb[0] = ub[0] = pos0[0]  # the stance the robot starts in
@@ -249,7 +250,7 @@ class NlpFormulation:
             L.add(f"{leg}_vel", (len(node_t), 3), vel0, vlb, vub)
             self.motion.append((L.rows(f"{leg}_pos"), L.rows(f"{leg}_vel")))
 
-            force_t = self._force_times_numeric(phases, n_polys, contact)
+            force_t = self._force_times_numeric(i, phases)
             f0, df0 = guess.force_samples(i, force_t)
             f_lb, f_ub = np.full(f0.shape, -np.inf), np.full(f0.shape, np.inf)
             if cfg.force_zero_at_switch:
@@ -269,20 +270,36 @@ class NlpFormulation:
                 )
             )
 
-    @staticmethod
-    def _node_times_numeric(phases, n_polys) -> np.ndarray:
+    def _fractions(self, d: float, contact: bool) -> list[float]:
+        """Where the polynomials of a phase of initial duration d join, as fractions of it.
+
+        Swings: `swing_polys` equal parts. Contact: parts of at most `contact_poly_duration`,
+        with short `contact_edge_poly` parts at both ends, where the force hands over between
+        wheels and must change fast."""
+        cfg = self.config
+        if not contact:
+            return list(np.linspace(0.0, 1.0, cfg.swing_polys + 1))
+        edge = cfg.contact_edge_poly
+        if edge <= 0 or d <= 3 * edge:
+            n = max(1, math.ceil(d / cfg.contact_poly_duration - 1e-9))
+            return list(np.linspace(0.0, 1.0, n + 1))
+        inner = d - 2 * edge
+        n = max(1, math.ceil(inner / cfg.contact_poly_duration - 1e-9))
+        cuts = [0.0, edge, *[edge + inner * k / n for k in range(1, n)], d - edge, d]
+        return [c / d for c in cuts]
+
+    def _node_times_numeric(self, i: int, phases) -> np.ndarray:
         t, out = 0.0, [0.0]
-        for d, n in zip(phases, n_polys, strict=True):
-            out += [t + d * (m + 1) / n for m in range(n)]
+        for d, fr in zip(phases, self.wheels[i].fractions, strict=True):
+            out += [t + d * f for f in fr[1:]]
             t += d
         return np.array(out)
 
-    @staticmethod
-    def _force_times_numeric(phases, n_polys, contact) -> np.ndarray:
+    def _force_times_numeric(self, i: int, phases) -> np.ndarray:
         t, out = 0.0, []
-        for d, n, c in zip(phases, n_polys, contact, strict=True):
+        for d, fr, c in zip(phases, self.wheels[i].fractions, self.wheels[i].contact, strict=True):
             if c:
-                out += [t + d * m / n for m in range(n + 1)]
+                out += [t + d * f for f in fr]
             t += d
         return np.array(out)
 
@@ -299,9 +316,10 @@ class NlpFormulation:
     def _poly(self, i: int, j: int, m: int, n: int, node: int) -> Poly:
         """Polynomial m of n in phase j; its end is bit for bit the next one's start."""
         s, e = self.phase_starts[i][j], self.phase_ends[i][j]
-        start = s if m == 0 else s + (m / n) * (e - s)
-        end = e if m == n - 1 else s + ((m + 1) / n) * (e - s)
-        return Poly(j, m, n, start, end - start, node, end)
+        f0, f1 = self.wheels[i].fractions[j][m], self.wheels[i].fractions[j][m + 1]
+        start = s if m == 0 else s + f0 * (e - s)
+        end = e if m == n - 1 else s + f1 * (e - s)
+        return Poly(j, m, n, start, end - start, node, end, f0, f1)
 
     def force_polys(self, i: int) -> list[Poly]:
         """The force polynomials of wheel i (contact phases only)."""
@@ -324,15 +342,11 @@ class NlpFormulation:
         t_max = max((1 - f) * hi[j] + f * hi[j + 1] for f in (a, b))
         return t_min - WINDOW_MARGIN, t_max + WINDOW_MARGIN
 
-    def phase_window(self, i: int, j: int) -> tuple[float, float]:
-        """Bounds on the times within phase j of wheel i (see `time_window`)."""
-        return self.time_window(i, j)
-
     def _candidates(self, i: int, polys: list[Poly], t_lo: float, t_hi: float) -> list[Poly]:
         """The polynomials of wheel i that can be active somewhere in [t_lo, t_hi]."""
         out = []
         for poly in polys:
-            s, e = self.time_window(i, poly.phase, poly.index / poly.count, (poly.index + 1) / poly.count)
+            s, e = self.time_window(i, poly.phase, poly.f0, poly.f1)
             if s <= t_hi and e >= t_lo:
                 out.append(poly)
         return out
@@ -342,6 +356,22 @@ class NlpFormulation:
         """Times 0, dt, 2 dt, ... up to T inclusive (the last one exactly T)."""
         n = max(1, round(self.T / dt))
         return [self.T * k / n for k in range(n + 1)]
+
+    def dynamics_times(self) -> list[float]:
+        """The dynamic collocation times: the `dynamics_dt` grid, and `switch_offsets` around
+        each initial switch time (a switch moves at most `max_switch_shift`, so these points
+        stay around the handover of the forces between wheels)."""
+        times = set(self.grid(self.config.dynamics_dt))
+        for lo, hi in self._switch_bounds:
+            for s0 in 0.5 * (lo[1:-1] + hi[1:-1]):
+                for d in self.config.switch_offsets:
+                    if 0.0 < s0 + d < self.T:
+                        times.add(float(s0 + d))
+        out = []
+        for t in sorted(times):  # merge points closer than 5 ms
+            if not out or t - out[-1] > 0.005:
+                out.append(t)
+        return out
 
     def base_at(self, t: float):
         """Base (pos, vel, acc, euler, erate, eacc) at a numeric time."""

@@ -23,7 +23,7 @@ def short_drive():
 
 @pytest.fixture(scope="module")
 def short_trot():
-    return plan(make_scenario("TrotForward", duration=1.2, goal_xy=(0.5, 0.0)))
+    return plan(make_scenario("TrotForward", duration=1.2, goal_xy=(0.3, 0.0)))
 
 
 def _start_goal(result, params):

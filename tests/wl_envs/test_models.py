@@ -6,10 +6,10 @@ import dataclasses
 
 import mujoco
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from wl_envs.errors import ConfigError
+from wl_envs.robot.agreement import model_agreement, random_state
 from wl_envs.robot.builder import robot_mjcf_path
 from wl_envs.robot.indices import JOINT_NAMES, MjIndex
 from wl_envs.robot.params import LEGS, RobotParams
@@ -17,17 +17,6 @@ from wl_envs.robot.pin_model import PinRobot
 
 N_SAMPLES = 25
 TOL = 1e-8
-
-
-def _random_state(m: mujoco.MjModel, d: mujoco.MjData, rng: np.random.Generator) -> None:
-    d.qpos[:3] = rng.normal(size=3)
-    quat = rng.normal(size=4)
-    d.qpos[3:7] = quat / np.linalg.norm(quat)
-    for j in range(1, m.njnt):
-        lo, hi = m.jnt_range[j] if m.jnt_limited[j] else (-np.pi, np.pi)
-        d.qpos[m.jnt_qposadr[j]] = rng.uniform(lo, hi)
-    d.qvel[:] = rng.normal(scale=2.0, size=m.nv)
-    mujoco.mj_forward(m, d)
 
 
 @pytest.fixture(scope="module")
@@ -63,41 +52,19 @@ def test_robot_matches_the_brief(params):
         assert abs(centre[2] - params.wheel_radius) < 1e-12  # wheels touch flat ground
 
 
-def test_models_agree_at_random_states(models, params):
-    m, d, index, robot = models
-    rng = np.random.default_rng(7)
-    worst = dict.fromkeys(("mass_matrix", "bias", "wheel_centre", "contact_jacobian"), 0.0)
-    M = np.zeros((m.nv, m.nv))
-    for _ in range(N_SAMPLES):
-        _random_state(m, d, rng)
-        q = robot.q_from_mujoco(d.qpos, index.qpos_joint)
-        v = robot.v_from_mujoco(d.qpos, d.qvel, index.qvel_joint)
-        T = robot.velocity_map(q)
-        np.testing.assert_allclose(T @ v, d.qvel, atol=1e-12)  # the conversion is T
-
-        mujoco.mj_fullM(m, d, M)
-        M_pin = pin.crba(robot.model, robot.data, q)
-        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
-        worst["mass_matrix"] = max(worst["mass_matrix"], np.abs(M_pin - T.T @ M @ T).max())
-
-        # h_pin = T^T (h_mj + M_mj Tdot v), Tdot v = [R (omega x v_B); 0]
-        Tdot_v = np.zeros(m.nv)
-        Tdot_v[:3] = T[:3, :3] @ np.cross(v[3:6], v[:3])
-        h_pin = pin.nle(robot.model, robot.data, q, v)
-        worst["bias"] = max(worst["bias"], np.abs(h_pin - T.T @ (d.qfrc_bias + M @ Tdot_v)).max())
-
-        centres = robot.wheel_centres(q)
-        worst["wheel_centre"] = max(worst["wheel_centre"], np.abs(centres - d.xpos[index.wheel_body]).max())
-
-        normal = rng.normal(size=3)
-        normal /= np.linalg.norm(normal)
-        for k in range(4):
-            J_pin = robot.contact_jacobian(q, k, normal)
-            point = d.xpos[index.wheel_body[k]] - params.wheel_radius * normal
-            jacp = np.zeros((3, m.nv))
-            mujoco.mj_jac(m, d, jacp, None, point, index.wheel_body[k])
-            worst["contact_jacobian"] = max(worst["contact_jacobian"], np.abs(J_pin - jacp @ T).max())
+def test_models_agree_at_random_states(params):
+    worst = model_agreement(params, N_SAMPLES, np.random.default_rng(7))
     assert max(worst.values()) <= TOL, worst
+
+
+def test_the_conversion_is_the_velocity_map(models):
+    m, d, index, robot = models
+    random_state(m, d, np.random.default_rng(1))
+    q = robot.q_from_mujoco(d.qpos, index.qpos_joint)
+    v = robot.v_from_mujoco(d.qpos, d.qvel, index.qvel_joint)
+    np.testing.assert_allclose(robot.velocity_map(q) @ v, d.qvel, atol=1e-12)
+    # a wrong convention (pinocchio's quaternion taken as MuJoCo's) is caught by the comparison
+    assert not np.allclose(robot.velocity_map(np.r_[q[:3], q[[6, 3, 4, 5]], q[7:]]) @ v, d.qvel)
 
 
 def test_contact_point_velocity_is_rolling(models, params):
