@@ -80,6 +80,19 @@ def dynamics(nlp) -> None:
         nlp.add("dynamics", ca.vertcat(linear / scale, angular / (0.3 * scale)), 0.0, 0.0)
 
 
+def base_continuity(nlp) -> None:
+    """Continuous base acceleration (linear and Euler) at every interior base node: the Hermite
+    cubics are only C1, and an acceleration jump at a node breaks the dynamics just beside it
+    however densely they are collocated (the force splines are continuous)."""
+    P, V, E, R = nlp.base_nodes
+    dt = nlp.base_dt
+    for k in range(1, nlp.n_base):
+        for X, D in ((P, V), (E, R)):
+            _, _, left = hermite(X[k - 1], D[k - 1], X[k], D[k], dt, dt)
+            _, _, right = hermite(X[k], D[k], X[k + 1], D[k + 1], dt, 0.0)
+            nlp.add("base_continuity", (left - right) * dt * dt, 0.0, 0.0)
+
+
 def kinematic_range(nlp) -> None:
     """Each wheel's contact point within a box around its nominal position in the base frame,
     at fractions of every wheel polynomial (0.5, 1 in contact; 0.25 to 1 in swing, where short
@@ -176,6 +189,7 @@ def swing_clearance(nlp) -> None:
 
 CONSTRAINTS = {
     "dynamics": dynamics,
+    "base_continuity": base_continuity,
     "kinematic_range": kinematic_range,
     "terrain": terrain,
     "rolling": rolling,

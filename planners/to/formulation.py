@@ -4,7 +4,10 @@
 Parameterization:
 
 - base position r(t) and Euler angles theta(t): Hermite cubic splines with nodes every
-  `base_poly_duration` (fixed durations);
+  `base_poly_duration` (fixed durations), their accelerations made continuous at the nodes by
+  the `base_continuity` constraint (with C1 splines the dynamics break beside every node, since
+  the forces are continuous; measured: 0.39 m g between collocation points on the trot, 0.08 m g
+  with 0.05 s C2 polynomials);
 - per wheel, phase durations (variables, alternating contact/swing, starting in contact): the
   wheel's contact point p_i(t) is one Hermite spline over all phases, with
   ceil(duration / `contact_poly_duration`) polynomials per contact phase (the wheel rolls, so it
@@ -35,6 +38,7 @@ GRAVITY = 9.81
 
 ALL_CONSTRAINTS = (
     "dynamics",
+    "base_continuity",
     "kinematic_range",
     "terrain",
     "rolling",
@@ -79,7 +83,7 @@ class TOConfig:
         max_iter, max_cpu_time, tol: IPOPT limits.
     """
 
-    base_poly_duration: float = 0.1
+    base_poly_duration: float = 0.05
     dynamics_dt: float = 0.04
     switch_offsets: tuple[float, ...] = ()
     contact_poly_duration: float = 0.12
