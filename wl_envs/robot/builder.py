@@ -40,6 +40,26 @@ def _limb(body, length: float, radius: float, rgba) -> None:
     _visual(body, type=_GEOM.mjGEOM_CAPSULE, fromto=[0, 0, 0, 0, 0, -length], size=[radius, 0, 0], rgba=rgba)
 
 
+def _link(parent, name, pos, mass, com, inertia, joint, axis, joint_range, params: RobotParams):
+    """A leg link: a body with explicit inertia and a limited hinge with the drive's armature
+    and damping."""
+    body = parent.add_body(name=name, pos=list(pos))
+    body.mass = mass
+    body.ipos = list(com)
+    body.inertia = list(inertia)
+    body.explicitinertial = True
+    body.add_joint(
+        name=joint,
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=axis,
+        range=list(joint_range),
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        armature=params.leg_armature,
+        damping=params.leg_damping,
+    )
+    return body
+
+
 def build_robot_spec(params: RobotParams) -> mujoco.MjSpec:
     """The robot alone as an `MjSpec` (no terrain, no options beyond the compiler's)."""
     spec = mujoco.MjSpec()
@@ -72,51 +92,43 @@ def build_robot_spec(params: RobotParams) -> mujoco.MjSpec:
         hip_pos = [sx * params.hip_pos[0], sy * params.hip_pos[1], params.hip_pos[2]]
         hfe_pos = [sx * params.hfe_offset[0], sy * params.hfe_offset[1], params.hfe_offset[2]]
 
-        hip = base.add_body(name=f"{leg}_HIP", pos=hip_pos)
-        hip.mass = params.hip_mass
-        hip.ipos = [p / 2 for p in hfe_pos]
-        hip.inertia = list(rod_inertia(params.hip_mass, float(np.linalg.norm(hfe_pos)), r))
-        hip.explicitinertial = True
-        hip.add_joint(
-            name=f"{leg}_HAA",
-            type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=[1, 0, 0],
-            range=list(params.joint_range(leg, "HAA")),
-            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-            armature=params.leg_armature,
-            damping=params.leg_damping,
+        hip = _link(
+            base,
+            f"{leg}_HIP",
+            hip_pos,
+            params.hip_mass,
+            [p / 2 for p in hfe_pos],
+            rod_inertia(params.hip_mass, float(np.linalg.norm(hfe_pos)), r),
+            f"{leg}_HAA",
+            [1, 0, 0],
+            params.joint_range(leg, "HAA"),
+            params,
         )
         _visual(hip, type=_GEOM.mjGEOM_CAPSULE, fromto=[0, 0, 0, *hfe_pos], size=[r, 0, 0], rgba=dark)
-
-        thigh = hip.add_body(name=f"{leg}_THIGH", pos=hfe_pos)
-        thigh.mass = params.thigh_mass
-        thigh.ipos = [0, 0, -params.thigh_length / 2]
-        thigh.inertia = list(rod_inertia(params.thigh_mass, params.thigh_length, r))
-        thigh.explicitinertial = True
-        thigh.add_joint(
-            name=f"{leg}_HFE",
-            type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=[0, 1, 0],
-            range=list(params.joint_range(leg, "HFE")),
-            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-            armature=params.leg_armature,
-            damping=params.leg_damping,
+        thigh = _link(
+            hip,
+            f"{leg}_THIGH",
+            hfe_pos,
+            params.thigh_mass,
+            [0, 0, -params.thigh_length / 2],
+            rod_inertia(params.thigh_mass, params.thigh_length, r),
+            f"{leg}_HFE",
+            [0, 1, 0],
+            params.joint_range(leg, "HFE"),
+            params,
         )
         _limb(thigh, params.thigh_length, r, grey)
-
-        shank = thigh.add_body(name=f"{leg}_SHANK", pos=[0, 0, -params.thigh_length])
-        shank.mass = params.shank_mass
-        shank.ipos = [0, 0, -params.shank_length / 2]
-        shank.inertia = list(rod_inertia(params.shank_mass, params.shank_length, 0.6 * r))
-        shank.explicitinertial = True
-        shank.add_joint(
-            name=f"{leg}_KFE",
-            type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=[0, 1, 0],
-            range=list(params.joint_range(leg, "KFE")),
-            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-            armature=params.leg_armature,
-            damping=params.leg_damping,
+        shank = _link(
+            thigh,
+            f"{leg}_SHANK",
+            [0, 0, -params.thigh_length],
+            params.shank_mass,
+            [0, 0, -params.shank_length / 2],
+            rod_inertia(params.shank_mass, params.shank_length, 0.6 * r),
+            f"{leg}_KFE",
+            [0, 1, 0],
+            params.joint_range(leg, "KFE"),
+            params,
         )
         _limb(shank, params.shank_length, 0.6 * r, grey)
         _visual(
