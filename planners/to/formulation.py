@@ -58,7 +58,10 @@ class TOConfig:
 
     Attributes:
         base_poly_duration: duration of each base polynomial.
-        dynamics_dt: spacing of the uniform dynamic collocation points.
+        dynamics_dt: spacing of the uniform dynamic collocation points; equal to
+            `base_poly_duration` the points sit on the base nodes, where the (continuous,
+            piecewise-linear) base acceleration has its kinks (measured on PaceForward: 0.13 m g
+            between points at 0.04 s, 0.06 m g at 0.05 s on the nodes).
         switch_offsets: offsets of extra collocation points around each contact switch (off by
             default: with them, the gaits with swings stop converging; see the TO issue's note).
         contact_poly_duration: largest duration of a wheel polynomial in contact.
@@ -84,7 +87,7 @@ class TOConfig:
     """
 
     base_poly_duration: float = 0.05
-    dynamics_dt: float = 0.04
+    dynamics_dt: float = 0.05
     switch_offsets: tuple[float, ...] = ()
     contact_poly_duration: float = 0.12
     contact_edge_poly: float = 0.0

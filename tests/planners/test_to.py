@@ -36,7 +36,7 @@ def _start_goal(result, params):
     assert np.abs(traj.base_euler[-1] - goal_euler).max() <= 1e-3
 
 
-@pytest.mark.parametrize("fixture", ["short_drive"])
+@pytest.mark.parametrize("fixture", ["short_drive", "short_trot"])
 def test_solves_and_is_feasible_on_a_fine_grid(fixture, request, params):
     result = request.getfixturevalue(fixture)
     assert result.stats["success"] and result.trajectory.source == "to"
@@ -50,15 +50,7 @@ def test_solves_and_is_feasible_on_a_fine_grid(fixture, request, params):
     assert feasibility_report(result, dt=result.nlp.config.dynamics_dt)["dynamics_linear"] < 1e-4
 
 
-def test_trot_solves_and_keeps_its_gait(short_trot, params):
-    """The trot solves and meets start, goal, terrain and swing-force constraints on the fine
-    grid; its dynamics between collocation points do not hold yet (see the TO issue's note), so
-    they are not asserted here."""
-    assert short_trot.stats["success"]
-    _start_goal(short_trot, params)
-    report = feasibility_report(short_trot, dt=0.01)
-    for family in ("terrain", "swing_force", "traction"):
-        assert report[family] <= DEFAULT_TOLERANCES[family], (family, report[family])
+def test_the_trot_keeps_its_gait(short_trot):
     nlp, traj = short_trot.nlp, short_trot.trajectory
     solved = traj.meta["contact_schedule"]
     for i, initial in enumerate(nlp.schedule.phases):
