@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wl_envs.errors import TrajectoryFormatError
+from wl_envs.errors import ConfigError
 from wl_envs.gaits import ContactSchedule, periodic_schedule, terrain_schedule
 from wl_envs.robot.params import LEGS, RobotParams
 from wl_envs.scenarios import SCENARIOS, Scenario
@@ -66,7 +66,10 @@ def contact_schedule(scenario: Scenario, params: RobotParams) -> ContactSchedule
         elif isinstance(terrain, StepTerrain):
             feature = (terrain.step_x, terrain.step_x)
         else:
-            raise TrajectoryFormatError(f"gait {scenario.gait!r} needs a gap or step terrain, got {terrain.kind!r}")
+            raise ConfigError(
+                f"gait {scenario.gait!r} needs a gap or step terrain, got {terrain.kind!r}; "
+                "periodic gaits (drive, trot, pace, overlap_walk) run on any terrain"
+            )
 
         def wheel_x(times):
             xy, yaw = _planar_path(scenario, times)

@@ -11,6 +11,7 @@ from planners.to.formulation import ALL_CONSTRAINTS, NlpFormulation, TOConfig
 from planners.to.initialization import heuristic_guess
 from planners.to.solver import plan
 from wl_envs.errors import ConfigError, PlanningError
+from wl_envs.gaits import ContactSchedule
 from wl_envs.scenarios import make_scenario
 
 FAMILIES = ("terrain", "rolling", "unilateral", "friction", "traction", "swing_force", "kinematic_range")
@@ -111,6 +112,10 @@ def test_bad_input_is_reported():
         make_scenario("Drive", duration=-1.0)
     with pytest.raises(ConfigError, match="m/s on average"):
         plan(make_scenario("Drive", goal_xy=(20.0, 0.0)))
+    with pytest.raises(ConfigError, match="needs a gap or step terrain"):
+        plan(make_scenario("Drive", gait="gap_jump"))  # an inconsistent gait
+    with pytest.raises(ConfigError, match="sum to the same total"):
+        ContactSchedule(((1.0,), (1.0,), (1.0,), (0.5, 0.2, 0.2)))
     with pytest.raises(ConfigError, match="entries"):
         plan(make_scenario("Drive", duration=0.6, goal_xy=(0.3, 0.0)), initial_guess=np.zeros(3))
 
