@@ -95,22 +95,22 @@ def base_continuity(nlp) -> None:
 
 def kinematic_range(nlp) -> None:
     """Each wheel's contact point within a box around its nominal position in the base frame,
-    at fractions of every wheel polynomial (0.5, 1 in contact; 0.25 to 1 in swing, where short
-    fast polynomials could otherwise overshoot between checks), and at the first node."""
-    box = np.asarray(nlp.config.max_deviation)
+    at quarters of every wheel polynomial (coarser checks let the cubics overshoot between
+    them: 3-6 cm on the fine grid), and at the first node."""
+    low, high = np.asarray(nlp.config.box_low), np.asarray(nlp.config.box_high)
     for i in range(len(LEGS)):
         P, V = nlp.motion[i]
         polys = nlp.motion_polys(i)
         for poly in polys:
             k, d = poly.node, poly.duration
-            fractions = (0.5, 1.0) if nlp.wheels[i].contact[poly.phase] else (0.25, 0.5, 0.75, 1.0)
+            fractions = (0.25, 0.5, 0.75, 1.0)
             if k == 0:
                 fractions = (0.0, *fractions)
             for f in fractions:
                 p, _, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
                 frac = poly.f0 + f * (poly.f1 - poly.f0)
                 pos, eul = nlp.base_pose_at(poly.start + f * d, nlp.time_window(i, poly.phase, frac, frac))
-                nlp.add("kinematic_range", rotation_matrix(eul).T @ (p - pos) - nlp.nominal_contact_B[i], -box, box)
+                nlp.add("kinematic_range", rotation_matrix(eul).T @ (p - pos) - nlp.nominal_contact_B[i], low, high)
 
 
 def terrain(nlp) -> None:

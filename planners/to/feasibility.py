@@ -61,7 +61,7 @@ def angular_acceleration(euler, rate, acc):
 
 
 def check(
-    sample: dict, terrain, robot, mass: float, inertia: np.ndarray, mu: float, start, goal, max_deviation
+    sample: dict, terrain, robot, mass: float, inertia: np.ndarray, mu: float, start, goal, box
 ) -> dict[str, float]:
     """Largest violation of each family (see the module table) over the sampled times.
 
@@ -70,7 +70,7 @@ def check(
             base_euler_rate, base_euler_acc (N, 3); wheel_pos, wheel_vel, wheel_force (N, 4, 3);
             contact (N, 4) bool.
         start, goal: ((x, y, z), (roll, pitch, yaw)) of the base at t = 0 and t = T.
-        max_deviation: half-widths of the kinematic box in the base frame [m].
+        box: (low, high) corners of the kinematic box around the nominal contact point, base frame [m].
     """
     r, acc = sample["base_pos"], sample["base_acc"]
     eul, rate, eacc = sample["base_euler"], sample["base_euler_rate"], sample["base_euler_acc"]
@@ -112,7 +112,8 @@ def check(
 
     nominal = np.array([robot.nominal_wheel_centre_B(leg) - [0, 0, robot.wheel_radius] for leg in LEGS])
     rel_B = np.einsum("nji,nkj->nki", R, p - r[:, None, :]) - nominal[None]
-    out["kinematic_range"] = float(np.maximum(np.abs(rel_B) - np.asarray(max_deviation), 0.0).max())
+    low, high = np.asarray(box[0]), np.asarray(box[1])
+    out["kinematic_range"] = float(np.maximum(np.maximum(low - rel_B, rel_B - high), 0.0).max())
 
     out["start_pos"] = float(np.linalg.norm(r[0] - start[0]))
     out["start_euler"] = float(np.abs(eul[0] - start[1]).max())
@@ -137,7 +138,7 @@ def feasibility_report(result, dt: float = 0.01) -> dict[str, float]:
         nlp.mu,
         scenario.start_pose(nlp.robot),
         scenario.goal_pose(nlp.robot),
-        nlp.config.max_deviation,
+        (nlp.config.box_low, nlp.config.box_high),
     )
 
 

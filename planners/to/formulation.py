@@ -68,8 +68,10 @@ class TOConfig:
         contact_edge_poly: duration of the first and last polynomial of a contact phase (0: all
             contact polynomials equal).
         swing_polys: polynomials per swing phase.
-        max_deviation: half-widths of the box, in the base frame, in which each wheel's contact
-            point may move around its nominal position.
+        box_low, box_high: corners of the box, in the base frame, in which each wheel's contact
+            point may move around its nominal position (x forward, y left, z up) [m]. Little room
+            downward: the nominal leg is already 83 % extended, and a box reaching 0.2 m forward
+            and 0.1 m down left PaceForward's and Stairs' wheels 3-12 mm out of reach (IK).
         swing_clearance: least height of a swing's middle node over its lift-off and touch-down
             heights and over the terrain below it.
         max_switch_shift: how far each switch between phases may move from its initial time
@@ -92,7 +94,8 @@ class TOConfig:
     contact_poly_duration: float = 0.12
     contact_edge_poly: float = 0.0
     swing_polys: int = 2
-    max_deviation: tuple[float, float, float] = (0.2, 0.1, 0.12)
+    box_low: tuple[float, float, float] = (-0.15, -0.08, -0.05)
+    box_high: tuple[float, float, float] = (0.15, 0.08, 0.15)
     swing_clearance: float = 0.05
     max_switch_shift: float = 0.02
     switch_fraction: float = 0.3

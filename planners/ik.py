@@ -1,0 +1,150 @@
+"""Inverse kinematics (thesis §3.1.1): a Trajectory's base pose and wheel contact points -> joint
+positions and velocities on its 50 Hz grid.
+
+Per sample and leg, from the previous sample's solution (the default posture at the first):
+Gauss-Newton on the wheel-centre position with the leg's 3x3 Jacobian (pinocchio), a
+backtracking line search on the step size, and the step projected onto the joint limits, until
+the centre is within `tol`. The desired centre is the contact point plus r times the planner's
+terrain normal. Joint velocities solve J_leg dq = v_centre - J_base v_base; the wheels' spin rate
+is the rolling speed over the radius (v_centre . t / r, t the rolling direction), its angle the
+integral of that rate. A wheel out of reach raises `IKError` naming the leg and the time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from wl_envs.errors import WlEnvsError
+from wl_envs.robot.indices import JOINT_NAMES, WHEEL_JOINT_SLOTS, leg_joint_slots
+from wl_envs.robot.params import LEGS, RobotParams
+from wl_envs.robot.pin_model import PinRobot
+from wl_envs.rotations import euler_rate_to_angular_velocity, euler_to_matrix, euler_to_quat
+from wl_envs.terrain import Terrain
+from wl_envs.trajectory import Trajectory
+
+
+class IKError(WlEnvsError, ValueError):
+    """A wheel position the leg cannot reach (the message names the leg, the time and the miss)."""
+
+
+@dataclass
+class JointTrajectory:
+    """Joint-space reference on the Trajectory's grid.
+
+    Attributes:
+        t: Shape (T,) [s].
+        q: Shape (T, 16): joint positions in `JOINT_NAMES` order [rad].
+        dq: Shape (T, 16): joint velocities [rad/s].
+        residual: Shape (T, 4): distance of each wheel centre from its target [m].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    residual: np.ndarray
+    joint_names: tuple[str, ...] = JOINT_NAMES
+
+
+def _leg_columns(robot: PinRobot, leg: str) -> np.ndarray:
+    return robot.v_joint[leg_joint_slots(leg)]
+
+
+def _gauss_newton(robot: PinRobot, q, q_joint, centres, leg_slots, lo, hi, tol, max_iter) -> np.ndarray:
+    """Projected Gauss-Newton with a backtracking line search from `q_joint`; leaves the result in q."""
+    model, data = robot.model, robot.data
+    q[robot.q_joint] = q_joint
+    for _ in range(max_iter):
+        error = centres - robot.wheel_centres(q)
+        if np.linalg.norm(error, axis=1).max() <= tol:
+            break
+        pin.computeJointJacobians(model, data, q)
+        step = np.zeros(16)
+        for k, leg in enumerate(LEGS):
+            J = pin.getFrameJacobian(model, data, int(robot.wheel_frame[k]), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[
+                :3, _leg_columns(robot, leg)
+            ]
+            step[leg_joint_slots(leg)] = np.linalg.solve(J.T @ J + 1e-8 * np.eye(3), J.T @ error[k])
+        cost = np.square(error).sum()
+        alpha = 1.0
+        while alpha > 1e-3:
+            trial = q_joint.copy()
+            trial[leg_slots] = np.clip(q_joint[leg_slots] + alpha * step[leg_slots], lo, hi)
+            q[robot.q_joint] = trial
+            if np.square(centres - robot.wheel_centres(q)).sum() < cost:
+                q_joint = trial
+                break
+            alpha *= 0.5
+        else:
+            q[robot.q_joint] = q_joint
+            break
+    return q_joint
+
+
+def solve_ik(
+    trajectory: Trajectory, robot_params: RobotParams, terrain: Terrain, tol: float = 1e-4, max_iter: int = 50
+) -> JointTrajectory:
+    """Joint positions and velocities that put the wheels on `trajectory`'s contact points."""
+    robot = PinRobot.from_params(robot_params)
+    model, data = robot.model, robot.data
+    n = len(trajectory.t)
+    r = robot_params.wheel_radius
+    normals = terrain.normal_smooth(trajectory.wheel_pos[..., 0], trajectory.wheel_pos[..., 1])
+    centres = trajectory.wheel_pos + r * normals
+    R = euler_to_matrix(trajectory.base_euler)
+    omega_W = euler_rate_to_angular_velocity(trajectory.base_euler, trajectory.base_euler_rate)
+
+    q_joint = np.zeros(16)
+    for k, leg in enumerate(LEGS):
+        q_joint[4 * k : 4 * k + 3] = robot_params.nominal_leg_angles(leg)
+    lo = np.array([robot_params.joint_range(leg, j)[0] for leg in LEGS for j in ("HAA", "HFE", "KFE")])
+    hi = np.array([robot_params.joint_range(leg, j)[1] for leg in LEGS for j in ("HAA", "HFE", "KFE")])
+    leg_slots = np.array([s for leg in LEGS for s in leg_joint_slots(leg)])
+
+    default = q_joint.copy()
+    Q, DQ, residual = np.zeros((n, 16)), np.zeros((n, 16)), np.zeros((n, 4))
+    q = pin.neutral(model)
+    for i in range(n):
+        q[0:3] = trajectory.base_pos[i]
+        w, x, y, z = euler_to_quat(trajectory.base_euler[i])
+        q[3:7] = (x, y, z, w)
+        q[robot.q_joint] = q_joint
+        q_joint = _gauss_newton(robot, q, q_joint, centres[i], leg_slots, lo, hi, tol, max_iter)
+        if np.linalg.norm(centres[i] - robot.wheel_centres(q), axis=1).max() > 1e-3:
+            q_joint = _gauss_newton(robot, q, default.copy(), centres[i], leg_slots, lo, hi, tol, max_iter)
+        error = np.linalg.norm(centres[i] - robot.wheel_centres(q), axis=1)
+        residual[i] = error
+        worst = int(np.argmax(error))
+        if error[worst] > 1e-3:
+            raise IKError(
+                f"wheel {LEGS[worst]} cannot reach its target at t = {trajectory.t[i]:.2f} s: it stays "
+                f"{1000 * error[worst]:.1f} mm away (joint limits or leg length); the trajectory is out of reach"
+            )
+        Q[i] = q_joint
+
+        # velocities: J_leg dq = v_centre - (base-induced velocity of the centre)
+        v_pin = np.zeros(model.nv)
+        v_pin[0:3] = R[i].T @ trajectory.base_vel[i]
+        v_pin[3:6] = R[i].T @ omega_W[i]
+        pin.computeJointJacobians(model, data, q)
+        pin.framesForwardKinematics(model, data, q)
+        for k, leg in enumerate(LEGS):
+            J = pin.getFrameJacobian(model, data, int(robot.wheel_frame[k]), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+            cols = _leg_columns(robot, leg)
+            base_part = J[:, :6] @ v_pin[:6]
+            v_centre = trajectory.wheel_vel[i, k]  # flat-enough terrain: the normal's rate is neglected
+            DQ[i, leg_joint_slots(leg)] = np.linalg.solve(J[:, cols], v_centre - base_part)
+            yaw = trajectory.base_euler[i, 2]
+            heading = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+            rolling = heading - (heading @ normals[i, k]) * normals[i, k]
+            rolling /= np.linalg.norm(rolling)
+            speed = v_centre if trajectory.contact[i, k] else trajectory.base_vel[i]
+            DQ[i, WHEEL_JOINT_SLOTS[k]] = float(speed @ rolling) / r
+    # wheel angles: the integral of their spin rates (trapezoid)
+    dt = np.diff(trajectory.t)
+    Q[1:, WHEEL_JOINT_SLOTS] = np.cumsum(
+        0.5 * (DQ[1:, WHEEL_JOINT_SLOTS] + DQ[:-1, WHEEL_JOINT_SLOTS]) * dt[:, None], axis=0
+    )
+    return JointTrajectory(trajectory.t.copy(), Q, DQ, residual)
