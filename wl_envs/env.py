@@ -85,7 +85,8 @@ class WheeledLeggedEnv(gym.Env):
 
     ``info``: ``tracking_error`` (distance of the base to the reference now [m]), ``is_success``
     (True on the last step if the robot did not fall and ended within `success_radius` of the
-    goal), ``fell``, ``diverged``, ``time`` [s], and the reward terms.
+    goal), ``fell``, ``diverged`` (with ``divergence_warnings``, MuJoCo's counts, on that step),
+    ``time`` [s], and the reward terms.
 
     ## Arguments
     ``scenario`` (a name from `wl_envs.scenarios.SCENARIOS` or a `Scenario`), ``action_mode``,
@@ -338,7 +339,7 @@ class WheeledLeggedEnv(gym.Env):
     def _diverged_step(self):
         """End the episode on a diverged simulation without handing back a non-finite state."""
         self._diverged = True
-        self.last_divergence_warnings = {w.name: self.data.warning[int(w)].number for w in _DIVERGENCE_WARNINGS}
+        warnings = {w.name: self.data.warning[int(w)].number for w in _DIVERGENCE_WARNINGS}
         mujoco.mj_resetData(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
         info = {
@@ -347,6 +348,7 @@ class WheeledLeggedEnv(gym.Env):
             "is_success": False,
             "fell": False,
             "diverged": True,
+            "divergence_warnings": warnings,
             **dict.fromkeys(REWARD_TERMS, 0.0),
         }
         return np.zeros_like(self._obs), 0.0, True, False, info

@@ -119,6 +119,7 @@ def test_divergence_is_flagged_and_never_returns_nan():
     env.data.qvel[:] = 1e12  # MuJoCo will reset this state inside mj_step (mjWARN_BADQVEL)
     obs, reward, terminated, _truncated, info = env.step(np.zeros(16))
     assert terminated and info["diverged"] and np.isfinite(obs).all() and np.isfinite(reward)
+    assert info["divergence_warnings"]["mjWARN_BADQVEL"] >= 1
     assert np.isfinite(env.data.qpos).all()
 
 
