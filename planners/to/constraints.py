@@ -42,7 +42,7 @@ def contact_frame(nlp, i: int, j: int, fraction: float, time, x, y):
     key = (i, j, fraction)
     if key not in nlp.cache:
         n, _ = nlp.normal_at(x, y)
-        yaw = nlp.base_yaw_at(time, nlp.time_window(i, j, fraction, fraction))
+        yaw = nlp.base_pose_at(time, nlp.time_window(i, j, fraction, fraction))[1][2]
         d = ca.vertcat(ca.cos(yaw), ca.sin(yaw), 0)
         lateral = ca.cross(n, d)
         lateral = lateral / ca.norm_2(lateral)
@@ -61,10 +61,9 @@ def _contact_midpoints(nlp, i: int):
 
 
 def dynamics(nlp) -> None:
-    """Single-rigid-body dynamics (eqs. 2.6-2.7) at the collocation points, scaled by m g:
-    a uniform grid plus points around every contact switch, where the forces hand over."""
+    """Single-rigid-body dynamics (eqs. 2.6-2.7) at the collocation points, scaled by m g."""
     m, inertia_B, scale = nlp.mass, nlp.inertia, nlp.mass * 9.81
-    for t in nlp.dynamics_times():
+    for t in nlp.grid(nlp.config.dynamics_dt):
         pos, _, acc, eul, erate, eacc = nlp.base_at(t)
         total_f, total_tau = 0, 0
         for i in range(len(LEGS)):

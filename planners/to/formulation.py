@@ -61,12 +61,11 @@ class TOConfig:
         dynamics_dt: spacing of the uniform dynamic collocation points; equal to
             `base_poly_duration` the points sit on the base nodes, where the (continuous,
             piecewise-linear) base acceleration has its kinks (measured on PaceForward: 0.13 m g
-            between points at 0.04 s, 0.06 m g at 0.05 s on the nodes).
-        switch_offsets: offsets of extra collocation points around each contact switch (off by
-            default: with them, the gaits with swings stop converging; see the TO issue's note).
-        contact_poly_duration: largest duration of a wheel polynomial in contact.
-        contact_edge_poly: duration of the first and last polynomial of a contact phase (0: all
-            contact polynomials equal).
+            between points at 0.04 s, 0.06 m g at 0.05 s on the nodes). Denser collocation
+            (0.02-0.025 s), or extra points around the contact switches, made IPOPT stop
+            converging on the gaits with swings: the cubics are then overconstrained.
+        contact_poly_duration: largest duration of a wheel polynomial in contact (a contact
+            phase is split into equal polynomials no longer than this).
         swing_polys: polynomials per swing phase.
         box_low, box_high: corners of the box, in the base frame, in which each wheel's contact
             point may move around its nominal position (x forward, y left, z up) [m]. Little room
@@ -90,9 +89,7 @@ class TOConfig:
 
     base_poly_duration: float = 0.05
     dynamics_dt: float = 0.05
-    switch_offsets: tuple[float, ...] = ()
     contact_poly_duration: float = 0.12
-    contact_edge_poly: float = 0.0
     swing_polys: int = 2
     box_low: tuple[float, float, float] = (-0.15, -0.08, -0.05)
     box_high: tuple[float, float, float] = (0.15, 0.08, 0.15)
@@ -283,20 +280,11 @@ class NlpFormulation:
     def _fractions(self, d: float, contact: bool) -> list[float]:
         """Where the polynomials of a phase of initial duration d join, as fractions of it.
 
-        Swings: `swing_polys` equal parts. Contact: parts of at most `contact_poly_duration`,
-        with short `contact_edge_poly` parts at both ends, where the force hands over between
-        wheels and must change fast."""
+        Swings: `swing_polys` equal parts; contact: equal parts of at most
+        `contact_poly_duration`."""
         cfg = self.config
-        if not contact:
-            return list(np.linspace(0.0, 1.0, cfg.swing_polys + 1))
-        edge = cfg.contact_edge_poly
-        if edge <= 0 or d <= 3 * edge:
-            n = max(1, math.ceil(d / cfg.contact_poly_duration - 1e-9))
-            return list(np.linspace(0.0, 1.0, n + 1))
-        inner = d - 2 * edge
-        n = max(1, math.ceil(inner / cfg.contact_poly_duration - 1e-9))
-        cuts = [0.0, edge, *[edge + inner * k / n for k in range(1, n)], d - edge, d]
-        return [c / d for c in cuts]
+        n = cfg.swing_polys if not contact else max(1, math.ceil(d / cfg.contact_poly_duration - 1e-9))
+        return list(np.linspace(0.0, 1.0, n + 1))
 
     def _node_times_numeric(self, i: int, phases) -> np.ndarray:
         t, out = 0.0, [0.0]
@@ -367,22 +355,6 @@ class NlpFormulation:
         n = max(1, round(self.T / dt))
         return [self.T * k / n for k in range(n + 1)]
 
-    def dynamics_times(self) -> list[float]:
-        """The dynamic collocation times: the `dynamics_dt` grid, and `switch_offsets` around
-        each initial switch time (a switch moves at most `max_switch_shift`, so these points
-        stay around the handover of the forces between wheels)."""
-        times = set(self.grid(self.config.dynamics_dt))
-        for lo, hi in self._switch_bounds:
-            for s0 in 0.5 * (lo[1:-1] + hi[1:-1]):
-                for d in self.config.switch_offsets:
-                    if 0.0 < s0 + d < self.T:
-                        times.add(float(s0 + d))
-        out = []
-        for t in sorted(times):  # merge points closer than 5 ms
-            if not out or t - out[-1] > 0.005:
-                out.append(t)
-        return out
-
     def base_at(self, t: float):
         """Base (pos, vel, acc, euler, erate, eacc) at a numeric time."""
         k = min(int(t / self.base_dt), self.n_base - 1)
@@ -405,19 +377,6 @@ class NlpFormulation:
             e, _, _ = hermite(E[k], R[k], E[k + 1], R[k + 1], self.base_dt, t - start)
             pos, eul, vel = pos + on * p, eul + on * e, vel + on * v
         return (pos, eul, vel) if with_velocity else (pos, eul)
-
-    def base_yaw_at(self, t, window: tuple[float, float] | None = None):
-        """Base yaw at a symbolic time, selecting among the base polynomials in `window`."""
-        E, R = self.base_nodes[2], self.base_nodes[3]
-        lo, hi = window if window is not None else (0.0, self.T)
-        ks = [k for k in range(self.n_base) if (k + 1) * self.base_dt >= lo - 1e-9 and k * self.base_dt <= hi + 1e-9]
-        yaw = 0
-        for k in ks:
-            start, end = k * self.base_dt, (k + 1) * self.base_dt
-            on = 1 if len(ks) == 1 else active(t, start, end, open_end=k == self.n_base - 1)
-            y, _, _ = hermite(E[k][2], R[k][2], E[k + 1][2], R[k + 1][2], self.base_dt, t - start)
-            yaw = yaw + on * y
-        return yaw
 
     def wheel_motion_at(self, i: int, t, window=None):
         """(pos, vel, acc) of wheel i's contact point at time t."""
