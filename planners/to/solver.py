@@ -158,6 +158,9 @@ def plan(
         "build_time_s": build_s + setup_s,
         "constraint_violation": violation,
         "cost": float(sol["f"]),
+        # where IPOPT's time went: evaluating casadi's functions, and the rest (IPOPT + MUMPS)
+        "function_time_s": float(sum(v for k, v in st.items() if k.startswith("t_wall_nlp_"))),
+        "hessian_time_s": float(st.get("t_wall_nlp_hess_l", 0.0)),
         "n_variables": int(nlp.w.numel()),
         "n_constraints": int(nlp.g.numel()),
     }
