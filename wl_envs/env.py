@@ -15,7 +15,7 @@ from wl_envs.metrics import RolloutLog, TrackingErrors, tracking_errors
 from wl_envs.reference import load_reference
 from wl_envs.robot.indices import LEG_JOINT_SLOTS, WHEEL_JOINT_SLOTS, MjIndex
 from wl_envs.robot.params import LEGS, RobotParams, default_robot_params
-from wl_envs.rotations import euler_to_quat, quat_to_euler
+from wl_envs.rotations import euler_to_quat, quat_to_euler, quat_to_matrix
 from wl_envs.scenarios import Scenario, make_scenario
 from wl_envs.scene import ACTUATIONS, PdGains, SimOptions, build_scene
 from wl_envs.trajectory import Trajectory
@@ -436,6 +436,42 @@ class WheeledLeggedEnv(gym.Env):
         tail.append(k * self.control_dt / self.reference.duration)
         self._obs_tail[:] = tail
         return self._obs.copy()
+
+    def decode_observation(self, obs: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+        """The control step and MuJoCo state an observation encodes: ``(k, qpos, qvel)``.
+
+        The inverse of the observation map for everything a model-based controller needs: the
+        base pose (position from the preview's first entry and the reference, orientation from
+        ``quat``), the base velocity (``lin_vel`` rotated to the world frame, ``ang_vel`` as is),
+        leg joint positions and velocities, and the wheel spin rates. Wheel *angles* are not
+        observed and come back as zero (the wheels are axisymmetric: no dynamics depend on
+        them). Exact up to the observation's float32 rounding.
+        """
+        o = np.asarray(obs, dtype=np.float64)
+        if o.shape != self.observation_space.shape:
+            raise ValueError(f"observation must have shape {self.observation_space.shape}, got {o.shape}")
+        sl = self.obs_slices
+        k = min(
+            max(round(float(o[sl["phase"]][0]) * self.reference.duration / self.control_dt), 0), self.max_episode_steps
+        )
+        quat = o[sl["quat"]]
+        quat = quat / np.linalg.norm(quat)
+        w, x, y, z = quat
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        c, s = math.cos(yaw), math.sin(yaw)
+        p0, p1, p2, _ = o[sl["preview"]][:4]
+        rx, ry, rz = self._ref_pos[k]
+        qpos = np.zeros(self.model.nq)
+        qvel = np.zeros(self.model.nv)
+        r, rv = self.index.qpos_root, self.index.qvel_root
+        qpos[r : r + 3] = (rx - (c * p0 - s * p1), ry - (s * p0 + c * p1), rz - p2)
+        qpos[r + 3 : r + 7] = quat
+        qpos[self._qpos_legs] = o[sl["q_legs"]]
+        qvel[rv : rv + 3] = quat_to_matrix(quat) @ o[sl["lin_vel"]]
+        qvel[rv + 3 : rv + 6] = o[sl["ang_vel"]]
+        qvel[self.index.qvel_joint[LEG_JOINT_SLOTS]] = o[sl["dq_legs"]]
+        qvel[self.index.qvel_joint[WHEEL_JOINT_SLOTS]] = o[sl["wheel_speed"]]
+        return k, qpos, qvel
 
     # -- scoring -------------------------------------------------------------------------------
     def rollout_log(self) -> RolloutLog:

@@ -1,0 +1,98 @@
+"""The policy interface every controller of the benchmark offers, SB3's:
+
+    action, state = policy.predict(obs, state=None, episode_start=None, deterministic=True)
+    policy.reset()
+
+A model-based policy is built for one env (it needs the env's robot, terrain, reference and
+control period) and reads the robot's state from the observation alone
+(`WheeledLeggedEnv.decode_observation`), so that observation noise applied by a wrapper reaches
+it as it would reach a learned policy. `info()` returns its counters and timings for the
+episode so far (solver failures, solve times), which the benchmark writes next to the score.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers.reference import ControlReference
+from controllers.wbc import WbcConfig, WbcTarget, WholeBodyController
+from planners.ik import solve_ik
+from wl_envs.errors import ConfigError
+
+
+def unwrap_env(env):
+    """The `WheeledLeggedEnv` under any Gymnasium wrappers."""
+    base = getattr(env, "unwrapped", env)
+    if not hasattr(base, "decode_observation"):
+        raise ConfigError(f"expected a wl_envs WheeledLeggedEnv (or a wrapper of one), got {type(base).__name__}")
+    return base
+
+
+class WbcPolicy:
+    """Base of the model-based policies: observation -> state -> target -> WBC -> action.
+
+    Subclasses provide `target(k, q, v)`, the WBC target at control step k for the measured
+    pinocchio state (q, v). Actions are torques over the limits (the env's torque mode).
+    """
+
+    name = "wbc"
+
+    def __init__(self, env, wbc_config: WbcConfig | None = None):
+        base = unwrap_env(env)
+        if base.action_mode != "torque":
+            raise ConfigError(
+                f"{type(self).__name__} needs action_mode='torque' (400 Hz torques), got {base.action_mode!r}"
+            )
+        self.env = base
+        self.joints = solve_ik(base.reference, base.robot, base.terrain)
+        self.reference = ControlReference.from_trajectory(
+            base.reference, self.joints, base.terrain, base.robot, base.control_dt
+        )
+        cfg = wbc_config or WbcConfig(mu=base.terrain.friction)
+        self.wbc = WholeBodyController(base.robot, base.terrain, cfg)
+        self.robot = self.wbc.robot
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear controller state and counters (call at every episode start)."""
+        self.wbc.reset()
+        self._solve_times: list[float] = []
+        self._tick_times: list[float] = []
+
+    def target(self, k: int, q: np.ndarray, v: np.ndarray) -> WbcTarget:
+        raise NotImplementedError
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        env = self.env
+        k, qpos, qvel = env.decode_observation(obs)
+        idx = env.index
+        q = self.robot.q_from_mujoco(qpos, idx.qpos_joint, idx.qpos_root)
+        v = self.robot.v_from_mujoco(qpos, qvel, idx.qvel_joint, idx.qpos_root, idx.qvel_root)
+        out = self.wbc.compute(q, v, self.target(k, q, v))
+        self._solve_times.append(out.solve_time_s)
+        self._tick_times.append(out.tick_time_s)
+        self.last_output = out
+        return (out.tau / self.wbc.tau_max).astype(np.float32)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """SB3's signature; one observation (60,) or a batch of one (1, 60)."""
+        obs = np.asarray(observation)
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.reset()
+        if obs.ndim == 2:
+            if obs.shape[0] != 1:
+                raise ValueError(f"{type(self).__name__} drives one env; got a batch of {obs.shape[0]} observations")
+            return self._act(obs[0])[None], state
+        return self._act(obs), state
+
+    def info(self) -> dict:
+        """Counters and timings of the episode so far (times in ms)."""
+        solve = np.asarray(self._solve_times) * 1e3
+        tick = np.asarray(self._tick_times) * 1e3
+        return {
+            "wbc_failures": int(self.wbc.failures),
+            "wbc_ticks": int(self.wbc.ticks),
+            "wbc_solve_ms_median": float(np.median(solve)) if len(solve) else float("nan"),
+            "wbc_solve_ms_p99": float(np.percentile(solve, 99)) if len(solve) else float("nan"),
+            "wbc_tick_ms_median": float(np.median(tick)) if len(tick) else float("nan"),
+        }

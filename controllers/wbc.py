@@ -1,0 +1,334 @@
+"""The whole-body controller: one weighted QP per 400 Hz tick.
+
+Variables ``x = [qdd (22), f (12)]`` in pinocchio's velocity convention (base linear part in the
+base frame), f the contact forces on the robot at the four wheels in the world frame; the joint
+torques are eliminated and recovered from the dynamics' joint rows. Constraints:
+
+- floating-base rows of the dynamics ``M_b qdd + h_b = J_c,b^T f`` (h: bias forces + joint damping);
+- rolling for wheels in contact: the contact point of the wheel body (spin included) does not
+  accelerate, ``J_c qdd = -(a_centre + alpha x r_c)`` (thesis eq. 2.12 at acceleration level;
+  ``../shared/WHEELS.md``: the wheel material point's own acceleration would add omega^2 r and
+  mispredict the normal force). ``r_c = -r_eff n`` with the rolling radius
+  ``r_eff = (r + h_centre) / 2`` (MuJoCo puts the contact at mid-penetration);
+- ``f = 0`` for wheels in the air; friction pyramid ``|f . t_i| <= mu f . n``, ``0 <= f . n <= f_max``;
+- torque limits ``|M_j qdd + h_j - J_c,j^T f| <= tau_max``, *soft*: when the static need
+  exceeds the limit the QP gives slack instead of failing, and the torques are clipped.
+
+Tasks (weighted least squares): base linear and angular acceleration (PD on the reference +
+feed-forward), swing-wheel centre acceleration (PD + feed-forward), contact forces (the
+reference's, later the MPC's), leg posture (the IK's joint trajectory, PD + feed-forward), wheel
+spin (feed-forward acceleration + damping on the spin rate), and a small regularization of qdd.
+
+Contact state comes from the reference, with early and late touchdown handled
+(`effective_contact`). A failed QP or a non-finite result hands back the last good torques,
+decayed, and counts the failure (`WholeBodyController.failures`); NaN never leaves this module.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.qp import INF, QpProblem, solve_qp
+from wl_envs.errors import ConfigError
+from wl_envs.robot.builder import BASE_BODY
+from wl_envs.robot.indices import LEG_JOINT_SLOTS, WHEEL_JOINT_SLOTS
+from wl_envs.robot.params import RobotParams
+from wl_envs.robot.pin_model import PinRobot
+from wl_envs.terrain import Terrain
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+NX = 34  # 22 accelerations + 12 force components
+
+
+@dataclass(frozen=True)
+class WbcConfig:
+    """Gains [1/s^2, 1/s], task weights (dimensionless, relative), limits.
+
+    Attributes:
+        base_kp, base_kd: base position PD.  base_rot_kp, base_rot_kd: base orientation PD.
+        swing_kp, swing_kd: swing-wheel centre PD.  posture_kp, posture_kd: leg joint PD.
+        wheel_kd: wheel spin-rate gain.
+        w_base, w_base_rot, w_swing, w_posture, w_wheel: task weights (on accelerations).
+        w_force: contact-force task weight [1/N^2 relative to (m/s^2)^-2].
+        w_reg: qdd regularization.
+        mu: friction coefficient of the pyramid.  f_max: largest normal force [N].
+        late_touchdown_m: a wheel the reference puts in contact is treated as in the air while
+            its measured clearance exceeds this [m] (late touchdown).
+        early_touchdown_m: a wheel the reference has descending in the air is treated as in
+            contact once its clearance is below this [m] (early touchdown).
+        torque_decay: factor applied to the last good torques on each failed tick.
+        solver: one of `controllers.qp.QP_SOLVERS`.
+    """
+
+    base_kp: float = 150.0
+    base_kd: float = 25.0
+    base_rot_kp: float = 200.0
+    base_rot_kd: float = 30.0
+    swing_kp: float = 400.0
+    swing_kd: float = 40.0
+    posture_kp: float = 50.0
+    posture_kd: float = 10.0
+    wheel_kd: float = 10.0
+    w_base: float = 1.0
+    w_base_rot: float = 1.0
+    w_swing: float = 1.0
+    w_posture: float = 1e-2
+    w_wheel: float = 1e-3
+    w_force: float = 1e-4
+    w_reg: float = 1e-5
+    mu: float = 0.8
+    f_max: float = 1500.0
+    late_touchdown_m: float = 0.02
+    early_touchdown_m: float = 0.003
+    torque_decay: float = 0.9
+    solver: str = "daqp"
+
+    def __post_init__(self):
+        for name in ("mu", "f_max", "w_base", "w_reg"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"WbcConfig.{name} must be > 0, got {getattr(self, name)!r}")
+
+
+@dataclass
+class WbcTarget:
+    """What the WBC tracks at one tick (world frame; legs LF, RF, LH, RH; `JOINT_NAMES` order).
+
+    Shapes: base_pos/base_vel/base_acc (3,), base_R (3, 3), base_omega/base_alpha (3,),
+    wheel_centre/wheel_centre_vel/wheel_centre_acc (4, 3), wheel_force (4, 3) [N], contact (4,)
+    bool, joint_pos/joint_vel/joint_acc (16,).
+    """
+
+    base_pos: np.ndarray
+    base_vel: np.ndarray
+    base_acc: np.ndarray
+    base_R: np.ndarray
+    base_omega: np.ndarray
+    base_alpha: np.ndarray
+    wheel_centre: np.ndarray
+    wheel_centre_vel: np.ndarray
+    wheel_centre_acc: np.ndarray
+    wheel_force: np.ndarray
+    contact: np.ndarray
+    joint_pos: np.ndarray
+    joint_vel: np.ndarray
+    joint_acc: np.ndarray
+
+
+@dataclass
+class WbcOutput:
+    """tau: Shape (16,) joint torques [N m] (`JOINT_NAMES` order), within the limits.
+    qdd: Shape (22,) or None; force: Shape (4, 3) [N] or None (None on a failed tick);
+    contact: the contact state used; ok; status: the solver's word; solve_time_s, tick_time_s."""
+
+    tau: np.ndarray
+    qdd: np.ndarray | None
+    force: np.ndarray | None
+    contact: np.ndarray
+    ok: bool
+    status: str
+    solve_time_s: float
+    tick_time_s: float
+
+
+def _cross(a, b):
+    """a x b for 3-vectors, without numpy's per-call overhead (np.cross costs ~50 us)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def effective_contact(
+    ref_contact: np.ndarray,
+    clearance: np.ndarray,
+    ref_descending: np.ndarray,
+    late_touchdown_m: float,
+    early_touchdown_m: float,
+) -> np.ndarray:
+    """Contact state from the reference schedule and the measured wheel clearance [m].
+
+    A wheel the reference puts down but that is still higher than `late_touchdown_m` stays in
+    the air (its swing task pulls it onto the planned contact point); a wheel the reference is
+    lowering that already touches (clearance below `early_touchdown_m`) is in contact.
+    """
+    late = ref_contact & (clearance > late_touchdown_m)
+    early = ~ref_contact & ref_descending & (clearance < early_touchdown_m)
+    return (ref_contact & ~late) | early
+
+
+class WholeBodyController:
+    """The QP above, for the robot of `params` on `terrain` (its normals orient the pyramids)."""
+
+    def __init__(self, params: RobotParams, terrain: Terrain, config: WbcConfig | None = None):
+        self.params = params
+        self.terrain = terrain
+        self.config = config or WbcConfig()
+        self.robot = PinRobot.from_params(params)
+        m = self.robot.model
+        self.model, self.data = m, self.robot.data
+        self.base_frame = m.getFrameId(BASE_BODY, pin.FrameType.BODY)
+        self.wheel_frame = [int(f) for f in self.robot.wheel_frame]
+        self.v_joint = self.robot.v_joint  # v index of each joint, JOINT_NAMES order
+        self.v_leg = self.v_joint[LEG_JOINT_SLOTS]
+        self.v_wheel = self.v_joint[WHEEL_JOINT_SLOTS]
+        self.q_leg = self.robot.q_joint[LEG_JOINT_SLOTS]
+        self.damping = np.asarray(m.damping).copy()
+        self.tau_max = np.where(
+            np.isin(np.arange(16), WHEEL_JOINT_SLOTS), params.wheel_torque_limit, params.leg_torque_limit
+        )
+        self._zero_v = np.zeros(m.nv)
+        self._eye_f = np.eye(12)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last good torques and the failure count (call at episode start)."""
+        self.last_tau = np.zeros(16)
+        self.failures = 0
+        self.ticks = 0
+
+    # -- one tick ----------------------------------------------------------------------------
+    def compute(self, q: np.ndarray, v: np.ndarray, target: WbcTarget) -> WbcOutput:
+        """Torques for the pinocchio state (q (23,), v (22,)) tracking `target`."""
+        t0 = time.perf_counter()
+        cfg, model, data = self.config, self.model, self.data
+        self.ticks += 1
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            return self._fail(t0, "non-finite state", target.contact, 0.0)
+        pin.computeAllTerms(model, data, q, v)
+        M = data.M
+        M = np.triu(M) + np.triu(M, 1).T
+        h = data.nle + self.damping * v
+        pin.forwardKinematics(model, data, q, v, self._zero_v)  # frame accelerations at qdd = 0
+        pin.updateFramePlacements(model, data)
+
+        # base tasks
+        bf = self.base_frame
+        Jb = pin.getFrameJacobian(model, data, bf, _LWA)
+        ab = pin.getFrameClassicalAcceleration(model, data, bf, _LWA)
+        vb = pin.getFrameVelocity(model, data, bf, _LWA)
+        pose = data.oMf[bf]
+        a_lin = (
+            target.base_acc
+            + cfg.base_kp * (target.base_pos - pose.translation)
+            + cfg.base_kd * (target.base_vel - vb.linear)
+        )
+        rot_err = pin.log3(target.base_R @ pose.rotation.T)
+        a_ang = target.base_alpha + cfg.base_rot_kp * rot_err + cfg.base_rot_kd * (target.base_omega - vb.angular)
+
+        H = np.zeros((NX, NX))
+        g = np.zeros(NX)
+        Hqq = H[:22, :22]
+        for J, b, w in ((Jb[:3], a_lin - ab.linear, cfg.w_base), (Jb[3:], a_ang - ab.angular, cfg.w_base_rot)):
+            Hqq += w * (J.T @ J)
+            g[:22] -= w * (J.T @ b)
+
+        # wheels: contact Jacobians, drifts, swing tasks
+        centres = np.array([data.oMf[f].translation for f in self.wheel_frame])
+        normals = self.terrain.normal(centres[:, 0], centres[:, 1])
+        heights = self.terrain.height(centres[:, 0], centres[:, 1])
+        r = self.params.wheel_radius
+        clearance = (centres[:, 2] - heights) * normals[:, 2] - r
+        descending = target.wheel_centre_vel @ np.array([0.0, 0.0, 1.0]) < 0
+        contact = effective_contact(
+            np.asarray(target.contact, bool), clearance, descending, cfg.late_touchdown_m, cfg.early_touchdown_m
+        )
+        Jc = np.zeros((12, 22))
+        drift = np.zeros(12)
+        for k, f in enumerate(self.wheel_frame):
+            Jw = pin.getFrameJacobian(model, data, f, _LWA)
+            aw = pin.getFrameClassicalAcceleration(model, data, f, _LWA)
+            n = normals[k]
+            r_eff = min(r, max(r - 0.01, 0.5 * (r + clearance[k] + r)))
+            r_c = -r_eff * n
+            Jc[3 * k : 3 * k + 3] = Jw[:3] - _skew(r_c) @ Jw[3:]
+            drift[3 * k : 3 * k + 3] = aw.linear + _cross(aw.angular, r_c)
+            if not contact[k]:
+                vw = pin.getFrameVelocity(model, data, f, _LWA)
+                a_sw = (
+                    target.wheel_centre_acc[k]
+                    + cfg.swing_kp * (target.wheel_centre[k] - centres[k])
+                    + cfg.swing_kd * (target.wheel_centre_vel[k] - vw.linear)
+                )
+                J = Jw[:3]
+                Hqq += cfg.w_swing * (J.T @ J)
+                g[:22] -= cfg.w_swing * (J.T @ (a_sw - aw.linear))
+
+        # posture and wheel spin (selection tasks: diagonal entries)
+        qj, vj = q[self.robot.q_joint], v[self.v_joint]
+        a_post = (
+            target.joint_acc[LEG_JOINT_SLOTS]
+            + cfg.posture_kp * (target.joint_pos[LEG_JOINT_SLOTS] - qj[LEG_JOINT_SLOTS])
+            + cfg.posture_kd * (target.joint_vel[LEG_JOINT_SLOTS] - vj[LEG_JOINT_SLOTS])
+        )
+        H[self.v_leg, self.v_leg] += cfg.w_posture
+        g[self.v_leg] -= cfg.w_posture * a_post
+        a_spin = target.joint_acc[WHEEL_JOINT_SLOTS] + cfg.wheel_kd * (
+            target.joint_vel[WHEEL_JOINT_SLOTS] - vj[WHEEL_JOINT_SLOTS]
+        )
+        H[self.v_wheel, self.v_wheel] += cfg.w_wheel
+        g[self.v_wheel] -= cfg.w_wheel * a_spin
+        idx = np.arange(22)
+        H[idx, idx] += cfg.w_reg
+        fi = np.arange(22, NX)
+        H[fi, fi] += cfg.w_force
+        g[22:] -= cfg.w_force * np.asarray(target.wheel_force, float).reshape(12)
+
+        # constraints
+        lo, hi = np.full(NX, -INF), np.full(NX, INF)
+        A = np.zeros((6 + 12 + 20 + 16, NX))
+        lower, upper = np.empty(len(A)), np.empty(len(A))
+        eq = np.zeros(len(A), bool)
+        soft = np.zeros(len(A), bool)
+        A[:6, :22] = M[:6]
+        A[:6, 22:] = -Jc[:, :6].T
+        lower[:6] = upper[:6] = -h[:6]
+        eq[:6] = True
+        A[6:18, :22] = Jc
+        for k in range(4):
+            rows = slice(6 + 3 * k, 9 + 3 * k)
+            fk = slice(22 + 3 * k, 25 + 3 * k)
+            if contact[k]:
+                lower[rows] = upper[rows] = -drift[3 * k : 3 * k + 3]
+                eq[rows] = True
+            else:
+                lower[rows], upper[rows] = -INF, INF
+                lo[fk] = hi[fk] = 0.0
+            n = normals[k]
+            t1 = np.array([1.0, 0.0, 0.0]) - n[0] * n
+            t1 /= np.sqrt(t1 @ t1)
+            t2 = _cross(n, t1)
+            base = 18 + 5 * k
+            A[base, fk] = n
+            lower[base], upper[base] = 0.0, cfg.f_max
+            for j, t in enumerate((t1, -t1, t2, -t2)):
+                A[base + 1 + j, fk] = t - cfg.mu * n
+                lower[base + 1 + j], upper[base + 1 + j] = -INF, 0.0
+        A[38:, :22] = M[self.v_joint]
+        A[38:, 22:] = -Jc[:, self.v_joint].T
+        lower[38:] = -self.tau_max - h[self.v_joint]
+        upper[38:] = self.tau_max - h[self.v_joint]
+        soft[38:] = True
+
+        result = solve_qp(QpProblem(H, g, lo, hi, A, lower, upper, eq, soft), cfg.solver)
+        if not result.ok:
+            return self._fail(t0, result.status, contact, result.solve_time_s)
+        x = result.x
+        qdd, f = x[:22], x[22:]
+        tau = M[self.v_joint] @ qdd + h[self.v_joint] - Jc[:, self.v_joint].T @ f
+        if not np.all(np.isfinite(tau)):
+            return self._fail(t0, "non-finite torques", contact, result.solve_time_s)
+        tau = np.clip(tau, -self.tau_max, self.tau_max)
+        self.last_tau = tau
+        return WbcOutput(
+            tau, qdd, f.reshape(4, 3), contact, True, result.status, result.solve_time_s, time.perf_counter() - t0
+        )
+
+    def _fail(self, t0: float, status: str, contact: np.ndarray, solve_time: float) -> WbcOutput:
+        self.failures += 1
+        self.last_tau = self.config.torque_decay * self.last_tau
+        return WbcOutput(self.last_tau.copy(), None, None, contact, False, status, solve_time, time.perf_counter() - t0)
