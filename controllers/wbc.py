@@ -10,7 +10,8 @@ torques are eliminated and recovered from the dynamics' joint rows. Constraints:
   ``../shared/WHEELS.md``: the wheel material point's own acceleration would add omega^2 r and
   mispredict the normal force). ``r_c = -r_eff n`` with the rolling radius
   ``r_eff = (r + h_centre) / 2`` (MuJoCo puts the contact at mid-penetration);
-- ``f = 0`` for wheels in the air; friction pyramid ``|f . t_i| <= mu f . n``, ``0 <= f . n <= f_max``;
+- ``f = 0`` for wheels in the air; friction: a regular octagonal pyramid inscribed in the cone
+  ``|f_t| <= mu f . n`` (MuJoCo's elliptic cone), ``0 <= f . n <= f_max``;
 - torque limits ``|M_j qdd + h_j - J_c,j^T f| <= tau_max``, *soft*: when the static need
   exceeds the limit the QP gives slack instead of failing, and the torques are clipped.
 
@@ -42,6 +43,14 @@ from wl_envs.terrain import Terrain
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 NX = 34  # 22 accelerations + 12 force components
+# friction: a regular octagon inscribed in MuJoCo's elliptic cone (a 4-sided pyramid with mu per
+# axis lets the resultant reach sqrt(2) mu f_n, and the wheel slips: measured on PaceForward)
+_FACETS = 8
+_FACET_COS = np.cos(2 * np.pi * np.arange(_FACETS) / _FACETS)
+_FACET_SIN = np.sin(2 * np.pi * np.arange(_FACETS) / _FACETS)
+_APOTHEM = float(np.cos(np.pi / _FACETS))
+_ROWS_PER_CONE = 1 + _FACETS
+_TORQUE_ROW = 6 + 12 + 4 * _ROWS_PER_CONE
 
 
 @dataclass(frozen=True)
@@ -280,7 +289,7 @@ class WholeBodyController:
 
         # constraints
         lo, hi = np.full(NX, -INF), np.full(NX, INF)
-        A = np.zeros((6 + 12 + 20 + 16, NX))
+        A = np.zeros((_TORQUE_ROW + 16, NX))
         lower, upper = np.empty(len(A)), np.empty(len(A))
         eq = np.zeros(len(A), bool)
         soft = np.zeros(len(A), bool)
@@ -302,17 +311,17 @@ class WholeBodyController:
             t1 = np.array([1.0, 0.0, 0.0]) - n[0] * n
             t1 /= np.sqrt(t1 @ t1)
             t2 = _cross(n, t1)
-            base = 18 + 5 * k
+            base = 18 + _ROWS_PER_CONE * k
             A[base, fk] = n
             lower[base], upper[base] = 0.0, cfg.f_max
-            for j, t in enumerate((t1, -t1, t2, -t2)):
-                A[base + 1 + j, fk] = t - cfg.mu * n
-                lower[base + 1 + j], upper[base + 1 + j] = -INF, 0.0
-        A[38:, :22] = M[self.v_joint]
-        A[38:, 22:] = -Jc[:, self.v_joint].T
-        lower[38:] = -self.tau_max - h[self.v_joint]
-        upper[38:] = self.tau_max - h[self.v_joint]
-        soft[38:] = True
+            facets = _FACET_COS[:, None] * t1 + _FACET_SIN[:, None] * t2 - (cfg.mu * _APOTHEM) * n
+            A[base + 1 : base + _ROWS_PER_CONE, fk] = facets
+            lower[base + 1 : base + _ROWS_PER_CONE], upper[base + 1 : base + _ROWS_PER_CONE] = -INF, 0.0
+        A[_TORQUE_ROW:, :22] = M[self.v_joint]
+        A[_TORQUE_ROW:, 22:] = -Jc[:, self.v_joint].T
+        lower[_TORQUE_ROW:] = -self.tau_max - h[self.v_joint]
+        upper[_TORQUE_ROW:] = self.tau_max - h[self.v_joint]
+        soft[_TORQUE_ROW:] = True
 
         result = solve_qp(QpProblem(H, g, lo, hi, A, lower, upper, eq, soft), cfg.solver)
         if not result.ok:
