@@ -26,6 +26,9 @@ from wl_envs.errors import UnknownNameError
 
 QP_SOLVERS = ("daqp", "proxsuite", "osqp")
 INF = 1e30  # what "no bound" is written as (daqp's infinity)
+# daqp penalizes a soft row's violation s by s^2 / rho_soft: 1e-10 keeps slack to ~1e-4 N m
+# when the hard problem is feasible (its default 1e-6 let trot torques exceed the limit by 0.07 N m)
+_DAQP_RHO_SOFT = 1e-10
 
 
 @dataclass
@@ -68,7 +71,7 @@ def _daqp(p: QpProblem) -> QpResult:
     upper = np.concatenate([p.hi, p.u])
     lower = np.concatenate([p.lo, p.l])
     t0 = time.perf_counter()
-    x, _, flag, info = daqp.solve(p.H, p.g, p.A, upper, lower, sense)
+    x, _, flag, info = daqp.solve(p.H, p.g, p.A, upper, lower, sense, rho_soft=_DAQP_RHO_SOFT)
     dt = time.perf_counter() - t0
     ok = flag in (1, 2) and bool(np.all(np.isfinite(x)))  # 2: optimal with soft rows violated
     return QpResult(np.asarray(x) if ok else None, ok, f"daqp exitflag {flag}", dt, int(info["iterations"]))

@@ -131,7 +131,9 @@ class WbcTarget:
 class WbcOutput:
     """tau: Shape (16,) joint torques [N m] (`JOINT_NAMES` order), within the limits.
     qdd: Shape (22,) or None; force: Shape (4, 3) [N] or None (None on a failed tick);
-    contact: the contact state used; ok; status: the solver's word; solve_time_s, tick_time_s."""
+    contact: the contact state used; ok; status: the solver's word; torque_slack: by how much the
+    QP's torques exceeded the limits before clipping [N m] (0 when the soft rows held);
+    solve_time_s, tick_time_s."""
 
     tau: np.ndarray
     qdd: np.ndarray | None
@@ -139,6 +141,7 @@ class WbcOutput:
     contact: np.ndarray
     ok: bool
     status: str
+    torque_slack: float
     solve_time_s: float
     tick_time_s: float
 
@@ -323,7 +326,8 @@ class WholeBodyController:
         upper[_TORQUE_ROW:] = self.tau_max - h[self.v_joint]
         soft[_TORQUE_ROW:] = True
 
-        result = solve_qp(QpProblem(H, g, lo, hi, A, lower, upper, eq, soft), cfg.solver)
+        self.last_problem = QpProblem(H, g, lo, hi, A, lower, upper, eq, soft)  # kept for benchmarks and tests
+        result = solve_qp(self.last_problem, cfg.solver)
         if not result.ok:
             return self._fail(t0, result.status, contact, result.solve_time_s)
         x = result.x
@@ -331,13 +335,24 @@ class WholeBodyController:
         tau = M[self.v_joint] @ qdd + h[self.v_joint] - Jc[:, self.v_joint].T @ f
         if not np.all(np.isfinite(tau)):
             return self._fail(t0, "non-finite torques", contact, result.solve_time_s)
+        slack = float(max(0.0, (np.abs(tau) - self.tau_max).max()))
         tau = np.clip(tau, -self.tau_max, self.tau_max)
         self.last_tau = tau
         return WbcOutput(
-            tau, qdd, f.reshape(4, 3), contact, True, result.status, result.solve_time_s, time.perf_counter() - t0
+            tau,
+            qdd,
+            f.reshape(4, 3),
+            contact,
+            True,
+            result.status,
+            slack,
+            result.solve_time_s,
+            time.perf_counter() - t0,
         )
 
     def _fail(self, t0: float, status: str, contact: np.ndarray, solve_time: float) -> WbcOutput:
         self.failures += 1
         self.last_tau = self.config.torque_decay * self.last_tau
-        return WbcOutput(self.last_tau.copy(), None, None, contact, False, status, solve_time, time.perf_counter() - t0)
+        return WbcOutput(
+            self.last_tau.copy(), None, None, contact, False, status, 0.0, solve_time, time.perf_counter() - t0
+        )

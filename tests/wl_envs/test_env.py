@@ -217,3 +217,20 @@ def test_unknown_names_are_listed():
         WheeledLeggedEnv("Drive", action_mode="velocity")
     with pytest.raises(wl_envs.UnknownNameError, match="Drive"):
         gym.make("wl_envs/Drive-v0", scenario="Nope")
+
+
+def test_decode_observation_recovers_the_state():
+    env = WheeledLeggedEnv("TrotCurve")
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for i in range(60):
+        obs, *_ = env.step(rng.uniform(-0.3, 0.3, 16))
+        k, qpos, qvel = env.decode_observation(obs)
+        assert k == i + 1
+        wheels = env.index.qpos_joint[WHEEL_JOINT_SLOTS]
+        keep = np.setdiff1d(np.arange(env.model.nq), wheels)
+        scale = max(1.0, np.abs(env.data.qvel).max())
+        assert np.abs(qpos[keep] - env.data.qpos[keep]).max() <= 1e-5
+        assert np.abs(qvel - env.data.qvel).max() <= 1e-6 * scale
+    with pytest.raises(ValueError, match="shape"):
+        env.decode_observation(obs[:10])

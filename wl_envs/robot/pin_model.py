@@ -111,16 +111,19 @@ class PinRobot:
         pin.framesForwardKinematics(self.model, self.data, q)
         return np.array([self.data.oMf[int(f)].translation for f in self.wheel_frame])
 
-    def contact_jacobian(self, q: np.ndarray, leg_index: int, normal: np.ndarray) -> np.ndarray:
+    def contact_jacobian(
+        self, q: np.ndarray, leg_index: int, normal: np.ndarray, radius: float | None = None
+    ) -> np.ndarray:
         """World-aligned Jacobian of the wheel's contact point, spin included. Shape (3, 22).
 
         The contact point of a spherical wheel on a surface of unit normal n is the wheel body's
         point at ``r_c = -r n`` from the centre: ``J_c = J_lin(centre) - [r_c]x J_ang``.
-        Call after `wheel_centres` (or any frame placement update) at the same `q`.
+        `radius` [m] replaces the wheel radius (a rolling radius under penetration). Call after
+        `wheel_centres` (or any frame placement update) at the same `q`.
         """
         pin.computeJointJacobians(self.model, self.data, q)
         J = pin.getFrameJacobian(
             self.model, self.data, int(self.wheel_frame[leg_index]), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )
-        r_c = -self.params.wheel_radius * np.asarray(normal, dtype=float)
+        r_c = -(self.params.wheel_radius if radius is None else radius) * np.asarray(normal, dtype=float)
         return J[0:3] - skew(r_c) @ J[3:6]
