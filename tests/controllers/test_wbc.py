@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-import pytest
 
 import controllers.wbc as wbc_module
 from baselines.wbc_only import WbcOnlyPolicy
@@ -88,7 +87,7 @@ def test_qp_output_satisfies_friction_torque_limits_and_dynamics(params):
         assert np.abs(f[~out.contact]).max(initial=0.0) <= 1e-9, "a wheel in the air carries force"
         assert out.torque_slack <= 1e-3, f"tick {i}: torques {out.torque_slack} N m over the limit"  # soft rows
         if i % 25 == 0:  # the base rows of the dynamics, recomputed independently with pinocchio
-            k, qpos, qvel = env.decode_observation(obs)
+            _, qpos, qvel = env.decode_observation(obs)
             q = robot.q_from_mujoco(qpos, env.index.qpos_joint, env.index.qpos_root)
             v = robot.v_from_mujoco(qpos, qvel, env.index.qvel_joint, env.index.qpos_root, env.index.qvel_root)
             M = pin.crba(robot.model, robot.data, q)
