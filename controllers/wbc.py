@@ -200,6 +200,7 @@ class WholeBodyController:
     def reset(self) -> None:
         """Forget the last good torques and the failure count (call at episode start)."""
         self.last_tau = np.zeros(16)
+        self.last_timing = (0.0, 0.0)
         self.failures = 0
         self.ticks = 0
 
@@ -217,6 +218,7 @@ class WholeBodyController:
         h = data.nle + self.damping * v
         pin.forwardKinematics(model, data, q, v, self._zero_v)  # frame accelerations at qdd = 0
         pin.updateFramePlacements(model, data)
+        t_kin = time.perf_counter()
 
         # base tasks
         bf = self.base_frame
@@ -327,7 +329,9 @@ class WholeBodyController:
         soft[_TORQUE_ROW:] = True
 
         self.last_problem = QpProblem(H, g, lo, hi, A, lower, upper, eq, soft)  # kept for benchmarks and tests
+        t_build = time.perf_counter()
         result = solve_qp(self.last_problem, cfg.solver)
+        self.last_timing = (t_kin - t0, t_build - t_kin)  # [s]: dynamics + kinematics, tasks + QP build
         if not result.ok:
             return self._fail(t0, result.status, contact, result.solve_time_s)
         x = result.x
