@@ -21,19 +21,19 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
-from dataclasses import replace  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import json
+import platform
+import time
+from dataclasses import replace
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-import wl_envs  # noqa: E402
-from baselines.wbc_only import WbcOnlyPolicy  # noqa: E402
-from controllers.qp import QP_SOLVERS, solve_qp  # noqa: E402
-from wl_envs.env import WheeledLeggedEnv  # noqa: E402
+import wl_envs
+from baselines.wbc_only import WbcOnlyPolicy
+from controllers.qp import QP_SOLVERS, solve_qp
+from wl_envs.env import WheeledLeggedEnv
 
 
 def _pin_to_one_core() -> str:
@@ -166,7 +166,8 @@ def main(argv=None) -> int:
         "",
         f"## QP solvers on the {len(problems)} QPs recorded on TrotForward and Gap",
         "",
-        "| solver | median [ms] | p99 [ms] | max deviation from daqp | failed | TrotForward closed loop: error [m], fell |",
+        "| solver | median [ms] | p99 [ms] | max deviation from daqp | failed "
+        "| TrotForward closed loop: error [m], fell |",
         "|---|---|---|---|---|---|",
     ]
     for s, c in comparison.items():
