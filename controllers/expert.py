@@ -1,0 +1,90 @@
+"""The expert: TO reference (cached, or solved) -> IK -> feedback MPC -> WBC, behind the same
+policy interface as the baselines (`controllers.policy`).
+
+At every MPC update (20 Hz by default) the MPC re-plans the base motion and contact forces over
+its horizon from the measured state; at every 400 Hz tick the WBC tracks the MPC's predicted base
+state x*(t) and the force policy ``u*(t) + K(t)(x - x*(t))`` evaluated at the measured state,
+with the swing wheels, posture and wheel spin from the reference's IK. Until the first MPC
+solution exists, or if the MPC never succeeded, the WBC tracks the reference directly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.mpc import GRAVITY, FeedbackMpc, MpcConfig
+from controllers.policy import WbcPolicy
+from controllers.wbc import WbcConfig, WbcTarget
+from wl_envs.rotations import euler_to_matrix
+
+
+class ExpertPolicy(WbcPolicy):
+    """``ExpertPolicy(env).predict(obs) -> (action, None)``; the MPC is `self.mpc`."""
+
+    name = "expert"
+
+    def __init__(self, env, mpc_config: MpcConfig | None = None, wbc_config: WbcConfig | None = None):
+        super().__init__(env, wbc_config)
+        self.mpc = FeedbackMpc(self.env.robot, self.reference, mpc_config)
+        self.update_every = max(1, round(1.0 / (self.mpc.config.update_rate_hz * self.env.control_dt)))
+        self.predictions: list = []  # (t0, x*) of every update, for plots (thesis Fig. 3.3)
+
+    def reset(self) -> None:
+        super().reset()
+        if hasattr(self, "mpc"):
+            self.mpc.reset()
+            self.predictions = []
+
+    def target(self, k: int, q: np.ndarray, v: np.ndarray) -> WbcTarget:
+        ref = self.reference.target(k)
+        t = k * self.env.control_dt
+        x = FeedbackMpc.state_from_pinocchio(self.robot, q, v)
+        mpc = self.mpc
+        if mpc.plan is None or k % self.update_every == 0:
+            if mpc.update(t, x):
+                self.predictions.append((t, mpc.plan.x.copy()))
+        plan = mpc.plan
+        if plan is None:
+            return ref
+        xs = plan.state(t)
+        force = plan.policy(t, x).reshape(4, 3)
+        force[~np.asarray(ref.contact, bool)] = 0.0
+        R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        com = q[0:3] + R @ mpc.com_B
+        centres = self.reference.wheel_centre[self.reference.index(t)]
+        points = centres - mpc.wheel_radius * self.reference.normal[self.reference.index(t)]
+        moment = sum(np.cross(points[i] - com, force[i]) for i in range(4))
+        I_W = R @ mpc.inertia_B @ R.T
+        return WbcTarget(
+            base_pos=xs[0:3],
+            base_vel=xs[6:9],
+            base_acc=force.sum(axis=0) / mpc.mass + GRAVITY,
+            base_R=euler_to_matrix(xs[3:6]),
+            base_omega=xs[9:12],
+            base_alpha=np.linalg.solve(I_W, moment),
+            wheel_centre=ref.wheel_centre,
+            wheel_centre_vel=ref.wheel_centre_vel,
+            wheel_centre_acc=ref.wheel_centre_acc,
+            wheel_force=force,
+            contact=ref.contact,
+            joint_pos=ref.joint_pos,
+            joint_vel=ref.joint_vel,
+            joint_acc=ref.joint_acc,
+        )
+
+    def info(self) -> dict:
+        out = super().info()
+        st = self.mpc.stats
+        solve = np.asarray(st.solve_times_s) * 1e3
+        out.update(
+            {
+                "mpc_updates": st.updates,
+                "mpc_failures": st.failures,
+                "mpc_late": st.late,
+                "mpc_solve_ms_median": float(np.median(solve)) if len(solve) else float("nan"),
+                "mpc_solve_ms_p99": float(np.percentile(solve, 99)) if len(solve) else float("nan"),
+                "mpc_iterations_median": float(np.median(st.iterations)) if st.iterations else float("nan"),
+            }
+        )
+        return out

@@ -1,0 +1,425 @@
+"""Feedback MPC (thesis §2.3; Grandia et al. 2019) on a single-rigid-body model of the wheeled
+robot, re-solved at 20 Hz (configurable), evaluated as the policy
+
+    pi(x, t) = u*(t) + K(t) (x - x*(t))
+
+by the whole-body controller at 400 Hz between updates.
+
+**Model** (the choice is argued with the measurements of ``../shared/MPC.md``: this model cost
+3.9 ms per update there, the one with wheel positions as states 9.5 ms and the kinodynamic one
+15.7 ms, and all three recovered the same disturbances to <= 7 mm). State ``x = [p, Theta, v,
+omega]`` (12): base position [m], roll-pitch-yaw [rad], base velocity [m/s] and angular velocity
+[rad/s], both world frame; input ``u = [f_LF, f_RF, f_LH, f_RH]`` (12), the contact forces on the
+wheels [N], world frame. The wheels are *moving* contacts: their contact points over the horizon
+come from the plan (the TO's rolling wheel trajectories, already consistent with the rolling
+constraint), and the WBC enforces rolling at 400 Hz. Dynamics, linearized about the reference at
+each knot (the lever arms about the CoM, which sits ``c_B`` below the base origin):
+
+    p' = v,   Theta' = E(Theta_ref)^-1 omega,   v' = sum f / m + g,
+    omega' = I_W^-1 sum (r_i - c) x f_i,   c = p + R_ref c_B,
+
+discretized exactly for the frozen interval matrices (4th-order series, i.e. RK4 on the
+linear model) over ``N`` knots of ``knot_dt`` (1 s horizon by default).
+
+**Cost**: tracking of the reference base pose and twist (quadratic, `MpcConfig` weights), of the
+reference forces (this penalizes force changes the plan did not ask for), and of the reference
+base acceleration (the "wild motions" term: ``v'`` is linear in u). **Constraints**: an octagonal
+friction pyramid inscribed in the cone about the vertical, unilateral and bounded normal forces,
+zero force on wheels the plan has in the air.
+
+**Solver**: one sparse QP per update (the model is linear about the reference, so the real-time
+iteration is a single QP), OSQP with a fixed sparsity pattern (only values change), forces scaled
+by 100 N, warm-started from the previous solution *shifted in time*. The feedback gains K come
+from the Riccati recursion of the QP's own model and cost, with the forces of wheels in the air
+eliminated (K never commands force on a lifted wheel). A failed solve keeps the previous policy
+(it is indexed by absolute time, so it stays time-shifted) and is counted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import osqp
+import pinocchio as pin
+from scipy import sparse
+
+from controllers.reference import ControlReference
+from wl_envs.errors import ConfigError
+from wl_envs.robot.params import LEGS, RobotParams
+from wl_envs.robot.pin_model import PinRobot
+from wl_envs.rotations import matrix_to_euler
+
+NX, NU = 12, 12
+F_SCALE = 100.0  # [N]: the QP's force unit
+GRAVITY = np.array([0.0, 0.0, -9.81])
+_FACETS = 8
+_APOTHEM = float(np.cos(np.pi / _FACETS))
+_ROWS_PER_LEG = 3 + _FACETS
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Horizon, rate, weights and limits of the MPC.
+
+    Attributes:
+        horizon_s: prediction horizon [s].  knot_dt: knot spacing [s].
+        update_rate_hz: how often the QP is re-solved.
+        w_pos, w_rot, w_vel, w_omega: state tracking weights per axis [1/m^2, 1/rad^2, ...].
+        w_terminal: factor on the last knot's state weights.
+        w_force: force tracking weight per (100 N)^2.  w_acc: base acceleration weight [(m/s^2)^-2].
+        mu: friction coefficient.  f_max: largest normal force [N].
+        eps: OSQP's absolute and relative tolerance.  max_iter: OSQP's iteration cap.
+    """
+
+    horizon_s: float = 1.0
+    knot_dt: float = 0.05
+    update_rate_hz: float = 20.0
+    w_pos: tuple = (2e4, 2e4, 4e4)
+    w_rot: tuple = (1e4, 1e4, 5e3)
+    w_vel: tuple = (200.0, 200.0, 200.0)
+    w_omega: tuple = (50.0, 50.0, 50.0)
+    w_terminal: float = 2.0
+    w_force: float = 1.0
+    w_acc: float = 1.0
+    mu: float = 0.8
+    f_max: float = 1500.0
+    eps: float = 1e-4
+    max_iter: int = 400
+
+    def __post_init__(self):
+        if self.knot_dt <= 0 or self.horizon_s < 2 * self.knot_dt:
+            raise ConfigError(f"need knot_dt > 0 and horizon_s >= 2 knot_dt; got {self.knot_dt}, {self.horizon_s}")
+        if self.update_rate_hz <= 0:
+            raise ConfigError(f"update_rate_hz must be > 0, got {self.update_rate_hz}")
+
+    @property
+    def n_knots(self) -> int:
+        return round(self.horizon_s / self.knot_dt)
+
+
+@dataclass
+class MpcPlan:
+    """One MPC solution, indexed by absolute time.
+
+    Attributes:
+        t0: time of the update [s]; knot j is at ``t0 + j knot_dt``.
+        x: Shape (N+1, 12) predicted states (x[0] the measured one).
+        u: Shape (N, 12) forces [N], held over each interval.
+        K: Shape (N, 12, 12) feedback gains [N per state unit].
+        contact: Shape (N, 4) bool, the contact state of each interval.
+    """
+
+    t0: float
+    knot_dt: float
+    x: np.ndarray
+    u: np.ndarray
+    K: np.ndarray
+    contact: np.ndarray
+
+    def interval(self, t: float) -> tuple[int, float]:
+        s = (t - self.t0) / self.knot_dt
+        j = min(max(int(np.floor(s + 1e-9)), 0), len(self.u) - 1)
+        return j, min(max(s - j, 0.0), 1.0)
+
+    def state(self, t: float) -> np.ndarray:
+        """x*(t), linear between knots (held past the horizon)."""
+        j, a = self.interval(t)
+        return (1 - a) * self.x[j] + a * self.x[j + 1]
+
+    def policy(self, t: float, x: np.ndarray) -> np.ndarray:
+        """u*(t) + K(t) (x - x*(t)), forces [N], zero on wheels in the air."""
+        j, _ = self.interval(t)
+        dx = state_difference(x, self.state(t))
+        return self.u[j] + self.K[j] @ dx
+
+
+@dataclass
+class MpcStats:
+    """Counters and times of the MPC over an episode."""
+
+    updates: int = 0
+    failures: int = 0
+    late: int = 0
+    solve_times_s: list = field(default_factory=list)
+    iterations: list = field(default_factory=list)
+    last_status: str = ""
+
+
+def state_difference(x: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
+    """x - x_ref with the angle differences wrapped to [-pi, pi)."""
+    d = x - x_ref
+    d[3:6] = (d[3:6] + np.pi) % (2 * np.pi) - np.pi
+    return d
+
+
+def _euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
+    """E with omega_W = E(Theta) Theta' (see `wl_envs.rotations.euler_rate_to_angular_velocity`)."""
+    _, p, y = euler
+    cp, sp, cy, sy = np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([[cy * cp, -sy, 0.0], [sy * cp, cy, 0.0], [-sp, 0.0, 1.0]])
+
+
+def _skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+class FeedbackMpc:
+    """The MPC for one robot and reference (`ControlReference` at any rate: it is sampled by time)."""
+
+    def __init__(self, params: RobotParams, reference: ControlReference, config: MpcConfig | None = None):
+        self.config = cfg = config or MpcConfig()
+        self.reference = reference
+        self.mass = params.total_mass
+        robot = PinRobot.from_params(params)
+        q = pin.neutral(robot.model)
+        q[2] = params.nominal_base_height
+        for k, leg in enumerate(LEGS):
+            q[robot.q_joint[4 * k : 4 * k + 3]] = params.nominal_leg_angles(leg)
+        pin.ccrba(robot.model, robot.data, q, np.zeros(robot.model.nv))
+        self.inertia_B = np.array(robot.data.Ig.inertia)  # about the CoM, base axes [kg m^2]
+        self.com_B = pin.centerOfMass(robot.model, robot.data, q) - q[0:3]  # CoM offset from the base origin [m]
+        self.wheel_radius = params.wheel_radius
+        self.N = cfg.n_knots
+        self._build_structure()
+        self.reset()
+
+    # -- QP structure (fixed sparsity) ---------------------------------------------------------
+    def _build_structure(self) -> None:
+        cfg, N = self.config, self.N
+        nxz, nuz = N * NX, N * NU
+        self.nz = nxz + nuz
+        rows, cols = [], []
+        # dynamics: x_{k+1} - Phi_k x_k - G_k u_k = c_k, one block row per interval
+        for k in range(N):
+            r0 = k * NX
+            for i in range(NX):
+                rows.append(r0 + i)
+                cols.append(k * NX + i)  # x_{k+1} lives at slot k
+            if k > 0:
+                for i in range(NX):
+                    for j in range(NX):
+                        rows.append(r0 + i)
+                        cols.append((k - 1) * NX + j)
+            for i in range(NX):
+                for j in range(NU):
+                    rows.append(r0 + i)
+                    cols.append(nxz + k * NU + j)
+        self._n_dyn_entries = len(rows)
+        n_eq = N * NX
+        # forces: per knot and leg, 3 component bounds and the friction facets
+        angles = 2 * np.pi * np.arange(_FACETS) / _FACETS
+        facet_rows = np.column_stack([np.cos(angles), np.sin(angles), -cfg.mu * _APOTHEM * np.ones(_FACETS)])
+        fixed_vals = []
+        r = n_eq
+        for k in range(N):
+            for leg in range(4):
+                c0 = nxz + k * NU + 3 * leg
+                for i in range(3):
+                    rows.append(r)
+                    cols.append(c0 + i)
+                    fixed_vals.append(1.0)
+                    r += 1
+                for f in range(_FACETS):
+                    for i in range(3):
+                        rows.append(r)
+                        cols.append(c0 + i)
+                        fixed_vals.append(facet_rows[f, i])
+                    r += 1
+        self.n_rows = r
+        self._fixed_vals = np.array(fixed_vals)
+        rows, cols = np.array(rows), np.array(cols)
+        order = sparse.coo_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)), shape=(r, self.nz)).tocsc()
+        self._perm = order.data.astype(int) - 1  # csc data = coo data[perm]
+        self._csc_indices, self._csc_indptr = order.indices.copy(), order.indptr.copy()
+
+        # cost: constant diagonal state weights; force tracking + acceleration terms on u
+        q_diag = np.concatenate([cfg.w_pos, cfg.w_rot, cfg.w_vel, cfg.w_omega]).astype(float)
+        self._Q = np.diag(q_diag)
+        S = np.tile(np.eye(3), 4) * (F_SCALE / self.mass)  # base acceleration per scaled force
+        self._R = cfg.w_force * np.eye(NU) + cfg.w_acc * S.T @ S
+        blocks = [self._Q] * (N - 1) + [cfg.w_terminal * self._Q] + [self._R] * N
+        self._P = sparse.block_diag(blocks, format="csc")
+        self._S = S
+        self._q_diag = q_diag
+        self._solver = None
+
+    def reset(self) -> None:
+        """Forget the plan and the warm start; zero the counters (call at episode start)."""
+        self.plan: MpcPlan | None = None
+        self._z = None
+        self._y = None
+        self.stats = MpcStats()
+        self._solver = None
+
+    # -- one update ----------------------------------------------------------------------------
+    def _reference_at(self, times: np.ndarray):
+        ref = self.reference
+        idx = np.array([ref.index(t) for t in times])
+        euler = matrix_to_euler(ref.base_R[idx])
+        euler[:, 2] = np.unwrap(euler[:, 2])
+        x = np.concatenate([ref.base_pos[idx], euler, ref.base_vel[idx], ref.base_omega[idx]], axis=1)
+        contact_pt = ref.wheel_centre[idx] - self.wheel_radius * ref.normal[idx]
+        return idx, x, contact_pt
+
+    def _interval_model(self, x_ref, f_ref, contact_pts, R_ref):
+        """(Phi, G, c) of one interval, G per scaled force."""
+        h = self.config.knot_dt
+        A = np.zeros((NX, NX))
+        B = np.zeros((NX, NU))
+        c = np.zeros(NX)
+        A[0:3, 6:9] = np.eye(3)
+        A[3:6, 9:12] = np.linalg.inv(_euler_rate_matrix(x_ref[3:6]))
+        I_W = R_ref @ self.inertia_B @ R_ref.T
+        I_inv = np.linalg.inv(I_W)
+        com = x_ref[0:3] + R_ref @ self.com_B
+        total = f_ref.sum(axis=0)
+        for leg in range(4):
+            B[6:9, 3 * leg : 3 * leg + 3] = np.eye(3) / self.mass
+            B[9:12, 3 * leg : 3 * leg + 3] = I_inv @ _skew(contact_pts[leg] - com)
+        # (r - c) x f linearized in p about p_ref: + [f_ref]x (p - p_ref)
+        A[9:12, 0:3] = I_inv @ _skew(total)
+        c[6:9] = GRAVITY
+        c[9:12] = -I_inv @ _skew(total) @ x_ref[0:3]
+        Ah = A * h
+        A2 = Ah @ Ah
+        A3 = A2 @ Ah
+        Phi = np.eye(NX) + Ah + A2 / 2 + A3 / 6 + A3 @ Ah / 24
+        Gam = h * (np.eye(NX) + Ah / 2 + A2 / 6 + A3 / 24)
+        return Phi, Gam @ B * F_SCALE, Gam @ c
+
+    def update(self, t: float, x: np.ndarray) -> bool:
+        """Re-solve from the measured state `x` (12,) at time `t` [s]; True when a new plan was made."""
+        cfg, N = self.config, self.N
+        t_start = time.perf_counter()
+        self.stats.updates += 1
+        times = t + cfg.knot_dt * np.arange(N + 1)
+        idx, x_ref, contact_pts = self._reference_at(times)
+        x0 = np.array(x, dtype=float)
+        x0[5] = x_ref[0, 5] + ((x0[5] - x_ref[0, 5] + np.pi) % (2 * np.pi) - np.pi)  # yaw next to the plan's
+        mid = np.array([self.reference.index(tt) for tt in times[:-1] + 0.5 * cfg.knot_dt])
+        contact = self.reference.contact[mid]
+        f_ref = self.reference.wheel_force[idx[:-1]] * contact[..., None]
+
+        dyn = np.empty(self._n_dyn_entries)
+        beq = np.empty(N * NX)
+        models = []
+        pos = 0
+        for k in range(N):
+            Phi, G, c = self._interval_model(x_ref[k], f_ref[k], contact_pts[k], self.reference.base_R[idx[k]])
+            models.append((Phi, G))
+            dyn[pos : pos + NX] = 1.0
+            pos += NX
+            if k > 0:
+                dyn[pos : pos + NX * NX] = -Phi.reshape(-1)
+                pos += NX * NX
+                beq[k * NX : (k + 1) * NX] = c
+            else:
+                beq[0:NX] = c + Phi @ x0
+            dyn[pos : pos + NX * NU] = -G.reshape(-1)
+            pos += NX * NU
+        coo_data = np.concatenate([dyn, self._fixed_vals])
+        Ax = coo_data[self._perm]
+
+        lower = np.empty(self.n_rows)
+        upper = np.empty(self.n_rows)
+        lower[: N * NX] = upper[: N * NX] = beq
+        fz_max = cfg.f_max / F_SCALE
+        r = N * NX
+        for k in range(N):
+            for leg in range(4):
+                if contact[k, leg]:
+                    lower[r : r + 3] = (-np.inf, -np.inf, 0.0)
+                    upper[r : r + 3] = (np.inf, np.inf, fz_max)
+                else:  # a wheel in the air carries no force
+                    lower[r : r + 3] = 0.0
+                    upper[r : r + 3] = 0.0
+                lower[r + 3 : r + _ROWS_PER_LEG] = -np.inf
+                upper[r + 3 : r + _ROWS_PER_LEG] = 0.0
+                r += _ROWS_PER_LEG
+
+        # linear cost terms: -Q x_ref, -R u_ref (+ acceleration reference)
+        qx = -(self._q_diag[None, :] * x_ref[1:]).copy()
+        qx[-1] *= cfg.w_terminal
+        u_ref = f_ref.reshape(N, NU) / F_SCALE
+        a_ref = self.reference.base_acc[idx[:-1]] - GRAVITY  # what sum f / m must give
+        qu = -(cfg.w_force * u_ref) - cfg.w_acc * (a_ref @ self._S)
+        qvec = np.concatenate([qx.reshape(-1), qu.reshape(-1)])
+
+        if self._solver is None:
+            A = sparse.csc_matrix((Ax, self._csc_indices, self._csc_indptr), shape=(self.n_rows, self.nz))
+            self._solver = osqp.OSQP()
+            self._solver.setup(
+                self._P,
+                qvec,
+                A,
+                lower,
+                upper,
+                verbose=False,
+                eps_abs=cfg.eps,
+                eps_rel=cfg.eps,
+                polishing=False,
+                max_iter=cfg.max_iter,
+                warm_starting=True,
+                check_termination=10,
+            )
+        else:
+            self._solver.update(q=qvec, l=lower, u=upper, Ax=Ax)
+        if self._z is not None and self.plan is not None:
+            self._solver.warm_start(x=self._shifted_guess(t, x0), y=None)
+        res = self._solver.solve(raise_error=False)
+        solve_time = time.perf_counter() - t_start
+        self.stats.solve_times_s.append(solve_time)
+        self.stats.iterations.append(int(res.info.iter))
+        self.stats.last_status = res.info.status
+        if solve_time > 1.0 / cfg.update_rate_hz:
+            self.stats.late += 1
+        ok = res.info.status_val in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+        if not ok or res.x is None or not np.all(np.isfinite(res.x)):
+            self.stats.failures += 1
+            return False
+        z = res.x
+        self._z = z
+        X = np.vstack([x0, z[: N * NX].reshape(N, NX)])
+        U = z[N * NX :].reshape(N, NU) * F_SCALE
+        U[np.repeat(~contact, 3, axis=1)] = 0.0
+        K = self._gains(models, contact)
+        self.plan = MpcPlan(t, cfg.knot_dt, X, U, K, contact)
+        return True
+
+    def _shifted_guess(self, t: float, x0: np.ndarray) -> np.ndarray:
+        """The previous plan, shifted to the new knot times (held past its end)."""
+        plan, N = self.plan, self.N
+        times = t + self.config.knot_dt * np.arange(N + 1)
+        xs = np.array([plan.state(tt) for tt in times[1:]])
+        us = np.array([plan.u[plan.interval(tt)[0]] for tt in times[:-1]]) / F_SCALE
+        return np.concatenate([xs.reshape(-1), us.reshape(-1)])
+
+    def _gains(self, models, contact) -> np.ndarray:
+        """Riccati recursion of the QP's local model and cost, lifted wheels' forces eliminated."""
+        cfg, N = self.config, self.N
+        S = cfg.w_terminal * self._Q
+        K = np.zeros((N, NU, NX))
+        R_phys = self._R / F_SCALE**2
+        for k in range(N - 1, -1, -1):
+            Phi, G = models[k]
+            cols = np.repeat(contact[k], 3)
+            B = G[:, cols] / F_SCALE
+            if B.shape[1]:
+                R = R_phys[np.ix_(cols, cols)]
+                BS = B.T @ S
+                Kk = -np.linalg.solve(R + BS @ B, BS @ Phi)
+                K[k][cols] = Kk
+                S = self._Q + Phi.T @ S @ (Phi + B @ Kk)
+            else:
+                S = self._Q + Phi.T @ S @ Phi
+            S = 0.5 * (S + S.T)
+        return K
+
+    # -- measured state ------------------------------------------------------------------------
+    @staticmethod
+    def state_from_pinocchio(robot: PinRobot, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """x = [p, Theta, v_W, omega_W] of the base from pinocchio's (q, v)."""
+        R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        return np.concatenate([q[0:3], matrix_to_euler(R), R @ v[0:3], R @ v[3:6]])
