@@ -35,7 +35,13 @@ def _wbc_only(env):
     return WbcOnlyPolicy(env)
 
 
-CONTROLLERS: dict[str, Callable] = {"wbc_only": _wbc_only}
+def _expert(env):
+    from controllers.expert import ExpertPolicy
+
+    return ExpertPolicy(env)
+
+
+CONTROLLERS: dict[str, Callable] = {"expert": _expert, "wbc_only": _wbc_only}
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,10 @@ linear model) over ``N`` knots of ``knot_dt`` (1 s horizon by default).
 reference forces (this penalizes force changes the plan did not ask for), and of the reference
 base acceleration (the "wild motions" term: ``v'`` is linear in u). **Constraints**: an octagonal
 friction pyramid inscribed in the cone about the vertical, unilateral and bounded normal forces,
-zero force on wheels the plan has in the air.
+zero force on wheels the plan has in the air, and (``torque_limits``, off by default) joint torque
+limits of every leg (its contact Jacobian at the reference's IK posture maps its force to its four
+joint torques). The wheels' swing paths (and so the swing height) come from the TO through the IK:
+this model does not re-plan them; the WBC tracks them and enforces rolling at 400 Hz.
 
 **Solver**: one sparse QP per update (the model is linear about the reference, so the real-time
 iteration is a single QP), OSQP with a fixed sparsity pattern (only values change), forces scaled
@@ -47,6 +50,7 @@ from scipy import sparse
 
 from controllers.reference import ControlReference
 from wl_envs.errors import ConfigError
+from wl_envs.robot.indices import WHEEL_JOINT_SLOTS
 from wl_envs.robot.params import LEGS, RobotParams
 from wl_envs.robot.pin_model import PinRobot
 from wl_envs.rotations import matrix_to_euler
@@ -70,6 +74,11 @@ class MpcConfig:
         w_terminal: factor on the last knot's state weights.
         w_force: force tracking weight per (100 N)^2.  w_acc: base acceleration weight [(m/s^2)^-2].
         mu: friction coefficient.  f_max: largest normal force [N].
+        torque_limits: bound each leg's joint torques, ``|g_leg - J_c,leg^T f| <= torque_margin
+            tau_max``, with the contact Jacobian at the IK's posture of the reference. Off by
+            default: measured, it raised the Gap's mean error from 0.026 to 0.035 m (the plan
+            itself needs 80 N m at the hind hips while the front pair is over the gap, and the
+            MPC's torque-feasible plan lets the base sink where the WBC's soft limits fight it).
         eps: OSQP's absolute and relative tolerance.  max_iter: OSQP's iteration cap.
     """
 
@@ -85,6 +94,8 @@ class MpcConfig:
     w_acc: float = 1.0
     mu: float = 0.8
     f_max: float = 1500.0
+    torque_limits: bool = False
+    torque_margin: float = 0.95
     eps: float = 1e-4
     max_iter: int = 400
 
@@ -161,6 +172,31 @@ def _euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
     return np.array([[cy * cp, -sy, 0.0], [sy * cp, cy, 0.0], [-sp, 0.0, 1.0]])
 
 
+def _leg_torque_maps(robot: PinRobot, reference: ControlReference) -> tuple[np.ndarray, np.ndarray]:
+    """Per reference sample: the map from each leg's contact force [N] to its four joint torques,
+    ``-J_c,leg^T`` (the contact-point Jacobian, spin included, at the IK's posture), Shape
+    (n, 4, 4, 3); and the joint torques that hold the legs' own weight there, Shape (n, 4, 4)."""
+    model, data = robot.model, robot.data
+    n = reference.n
+    maps = np.zeros((n, 4, 4, 3))
+    offsets = np.zeros((n, 4, 4))
+    q = pin.neutral(model)
+    up = np.array([0.0, 0.0, 1.0])
+    for k in range(n):
+        q[0:3] = reference.base_pos[k]
+        w, x, y, z = pin.Quaternion(reference.base_R[k]).coeffs()[[3, 0, 1, 2]]
+        q[3:7] = (x, y, z, w)
+        q[robot.q_joint] = reference.joint_pos[k]
+        robot.wheel_centres(q)
+        g = pin.computeGeneralizedGravity(model, data, q)
+        for leg in range(4):
+            cols = robot.v_joint[4 * leg : 4 * leg + 4]
+            J = robot.contact_jacobian(q, leg, reference.normal[k, leg] if reference.normal is not None else up)
+            maps[k, leg] = -J[:, cols].T
+            offsets[k, leg] = g[cols]
+    return maps, offsets
+
+
 def _skew(v):
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
@@ -181,6 +217,11 @@ class FeedbackMpc:
         self.inertia_B = np.array(robot.data.Ig.inertia)  # about the CoM, base axes [kg m^2]
         self.com_B = pin.centerOfMass(robot.model, robot.data, q) - q[0:3]  # CoM offset from the base origin [m]
         self.wheel_radius = params.wheel_radius
+        self._tau_max = np.where(
+            np.isin(np.arange(16), WHEEL_JOINT_SLOTS), params.wheel_torque_limit, params.leg_torque_limit
+        )
+        if cfg.torque_limits:
+            self._torque_map, self._torque_offset = _leg_torque_maps(robot, reference)
         self.N = cfg.n_knots
         self._build_structure()
         self.reset()
@@ -227,8 +268,19 @@ class FeedbackMpc:
                         cols.append(c0 + i)
                         fixed_vals.append(facet_rows[f, i])
                     r += 1
-        self.n_rows = r
         self._fixed_vals = np.array(fixed_vals)
+        # joint torques of each leg (HAA, HFE, KFE, wheel) as a linear map of its force: 4 rows per leg
+        self._torque_row0 = r
+        if cfg.torque_limits:
+            for k in range(N):
+                for leg in range(4):
+                    c0 = nxz + k * NU + 3 * leg
+                    for j in range(4):
+                        for i in range(3):
+                            rows.append(r)
+                            cols.append(c0 + i)
+                        r += 1
+        self.n_rows = r
         rows, cols = np.array(rows), np.array(cols)
         order = sparse.coo_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)), shape=(r, self.nz)).tocsc()
         self._perm = order.data.astype(int) - 1  # csc data = coo data[perm]
@@ -319,7 +371,11 @@ class FeedbackMpc:
                 beq[0:NX] = c + Phi @ x0
             dyn[pos : pos + NX * NU] = -G.reshape(-1)
             pos += NX * NU
-        coo_data = np.concatenate([dyn, self._fixed_vals])
+        parts = [dyn, self._fixed_vals]
+        if cfg.torque_limits:
+            tmap = self._torque_map[mid] * F_SCALE  # (N, 4, 4, 3): tau_leg = g_leg + map f_leg
+            parts.append(tmap.reshape(-1))
+        coo_data = np.concatenate(parts)
         Ax = coo_data[self._perm]
 
         lower = np.empty(self.n_rows)
@@ -338,6 +394,12 @@ class FeedbackMpc:
                 lower[r + 3 : r + _ROWS_PER_LEG] = -np.inf
                 upper[r + 3 : r + _ROWS_PER_LEG] = 0.0
                 r += _ROWS_PER_LEG
+
+        if cfg.torque_limits:
+            g = self._torque_offset[mid].reshape(N, 16)
+            lim = cfg.torque_margin * self._tau_max
+            lower[self._torque_row0 :] = (-lim[None, :] - g).reshape(-1)
+            upper[self._torque_row0 :] = (lim[None, :] - g).reshape(-1)
 
         # linear cost terms: -Q x_ref, -R u_ref (+ acceleration reference)
         qx = -(self._q_diag[None, :] * x_ref[1:]).copy()
@@ -423,3 +485,52 @@ class FeedbackMpc:
         """x = [p, Theta, v_W, omega_W] of the base from pinocchio's (q, v)."""
         R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
         return np.concatenate([q[0:3], matrix_to_euler(R), R @ v[0:3], R @ v[3:6]])
+
+
+def simulate_srb(
+    mpc: FeedbackMpc, x0: np.ndarray, duration: float, dt: float = 0.0025, t0: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closed loop of the MPC on its own (nonlinear) single-rigid-body model: updates at the MPC's
+    rate, the policy u* + K dx applied every `dt` [s], RK4 steps, contact points from the plan.
+
+    Returns (times (n,), states (n, 12)). The model: p' = v, Theta' = E(Theta)^-1 omega,
+    v' = sum f / m + g, I omega' = sum (r_i - c) x f_i - omega x I omega, c = p + R c_B.
+    """
+    from wl_envs.rotations import euler_to_matrix
+
+    ref = mpc.reference
+    every = max(1, round(1.0 / (mpc.config.update_rate_hz * dt)))
+
+    def deriv(x, f, points):
+        R = euler_to_matrix(x[3:6])
+        I_W = R @ mpc.inertia_B @ R.T
+        com = x[0:3] + R @ mpc.com_B
+        moment = sum(np.cross(points[i] - com, f[i]) for i in range(4)) - np.cross(x[9:12], I_W @ x[9:12])
+        return np.concatenate(
+            [
+                x[6:9],
+                np.linalg.solve(_euler_rate_matrix(x[3:6]), x[9:12]),
+                f.sum(axis=0) / mpc.mass + GRAVITY,
+                np.linalg.solve(I_W, moment),
+            ]
+        )
+
+    n = round(duration / dt) + 1
+    xs = np.zeros((n, NX))
+    xs[0] = x0
+    x = np.array(x0, float)
+    for i in range(n - 1):
+        t = t0 + i * dt
+        if i % every == 0:
+            mpc.update(t, x)
+        k = ref.index(t)
+        f = mpc.plan.policy(t, x).reshape(4, 3)
+        f[~ref.contact[k]] = 0.0
+        points = ref.wheel_centre[k] - mpc.wheel_radius * ref.normal[k]
+        k1 = deriv(x, f, points)
+        k2 = deriv(x + 0.5 * dt * k1, f, points)
+        k3 = deriv(x + 0.5 * dt * k2, f, points)
+        k4 = deriv(x + dt * k3, f, points)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        xs[i + 1] = x
+    return t0 + dt * np.arange(n), xs

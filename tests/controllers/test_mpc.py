@@ -1,0 +1,115 @@
+"""Feedback MPC: its gains are the QP solution's sensitivity, it converges on its own model, and
+solver failures keep the last plan; the expert completes the scenarios in MuJoCo."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import controllers.mpc as mpc_module
+import wl_envs
+from controllers.expert import ExpertPolicy
+from controllers.mpc import MpcConfig, simulate_srb
+from wl_envs.env import WheeledLeggedEnv
+from wl_envs.rotations import matrix_to_euler
+
+
+def _reference_state(ref, t):
+    k = ref.index(t)
+    return np.concatenate([ref.base_pos[k], matrix_to_euler(ref.base_R[k]), ref.base_vel[k], ref.base_omega[k]])
+
+
+@pytest.mark.parametrize("name, tol", [("Drive", 1e-5), ("TrotForward", 1e-2)])
+def test_gains_equal_the_qp_solution_sensitivity(name, tol):
+    """K(0) from the Riccati recursion = d u*(0) / d x0 of the QP, by central differences."""
+    policy = ExpertPolicy(WheeledLeggedEnv(name), mpc_config=MpcConfig(eps=1e-9, max_iter=50000))
+    mpc = policy.mpc
+    t = 0.5
+    x = _reference_state(policy.reference, t) + np.r_[0.01, 0.0, 0.01, 0.02, 0.0, 0.0, np.zeros(6)]
+    mpc.reset()
+    assert mpc.update(t, x)
+    K = mpc.plan.K[0]
+    fd = np.zeros((12, 12))
+    h = 1e-4
+    for i in range(12):
+        dx = np.zeros(12)
+        dx[i] = h
+        mpc.reset()
+        mpc.update(t, x + dx)
+        up = mpc.plan.u[0].copy()
+        mpc.reset()
+        mpc.update(t, x - dx)
+        fd[:, i] = (up - mpc.plan.u[0]) / (2 * h)
+    assert np.abs(fd - K).max() <= tol * np.abs(K).max()
+
+
+def test_converges_back_to_the_reference_on_its_own_model():
+    policy = ExpertPolicy(WheeledLeggedEnv("TrotForward"))
+    ref = policy.reference
+    x0 = _reference_state(ref, 0.0) + np.r_[0.05, -0.05, 0.05, 0.1, -0.1, 0.1, np.zeros(6)]
+    t, xs = simulate_srb(policy.mpc, x0, 1.5)
+    pos_err = np.array([np.linalg.norm(xs[i, :3] - ref.base_pos[ref.index(ti)]) for i, ti in enumerate(t)])
+    rot_err = np.array(
+        [np.abs(xs[i, 3:6] - matrix_to_euler(ref.base_R[ref.index(ti)])).max() for i, ti in enumerate(t)]
+    )
+    after = t >= 1.0
+    assert pos_err[0] > 0.08 and pos_err[after].max() <= 0.01
+    assert rot_err[0] >= 0.1 and rot_err[after].max() <= 0.02
+    assert policy.mpc.stats.failures == 0
+
+
+class _FailedResult:
+    class info:  # noqa: N801 - mimics OSQP's result object
+        status_val = -2
+        status = "forced failure"
+        iter = 0
+
+    x = None
+
+
+def test_failed_solves_keep_the_last_plan_and_never_nan(monkeypatch):
+    env = WheeledLeggedEnv("TrotForward")
+    policy = ExpertPolicy(env)
+    real = mpc_module.osqp.OSQP.solve
+    calls = {"n": 0}
+
+    def flaky(self, *args, **kwargs):
+        calls["n"] += 1
+        if 10 <= calls["n"] < 14:  # four updates in a row: 0.2 s on the old plan
+            return _FailedResult()
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(mpc_module.osqp.OSQP, "solve", flaky)
+    obs, _ = env.reset(seed=0)
+    plans = []
+    for _ in range(env.max_episode_steps):
+        action, _ = policy.predict(obs)
+        assert np.all(np.isfinite(action))
+        plans.append(policy.mpc.plan)
+        obs, _, terminated, _, _ = env.step(action)
+        assert not terminated
+    info = policy.info()
+    assert info["mpc_failures"] == 4 and info["mpc_updates"] == 48
+    update = policy.update_every
+    assert plans[9 * update] is plans[12 * update + update - 1]  # held through the failures
+    assert plans[14 * update] is not plans[9 * update]
+    assert env.tracking_errors().position_m <= 0.075
+
+
+@pytest.mark.parametrize("name", list(wl_envs.SCENARIOS))
+def test_expert_completes_the_scenario(name):
+    env = gym.make(f"wl_envs/{name}-v0")
+    policy = ExpertPolicy(env)
+    obs, _ = env.reset(seed=0)
+    done = False
+    while not done:
+        action, _ = policy.predict(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        assert not terminated, f"{name}: fell at t = {info['time']:.2f} s"
+        done = truncated
+    errors = env.unwrapped.tracking_errors()
+    assert errors.coverage == 1.0 and errors.position_m <= 0.075
+    assert info["is_success"]
+    stats = policy.info()
+    assert stats["mpc_failures"] == 0 and stats["wbc_failures"] == 0
