@@ -275,7 +275,7 @@ class FeedbackMpc:
             for k in range(N):
                 for leg in range(4):
                     c0 = nxz + k * NU + 3 * leg
-                    for j in range(4):
+                    for _ in range(4):  # HAA, HFE, KFE, wheel
                         for i in range(3):
                             rows.append(r)
                             cols.append(c0 + i)

@@ -60,7 +60,7 @@ def test_converges_back_to_the_reference_on_its_own_model():
 
 
 class _FailedResult:
-    class info:  # noqa: N801 - mimics OSQP's result object
+    class info:  # mimics the result object of OSQP
         status_val = -2
         status = "forced failure"
         iter = 0
