@@ -12,14 +12,17 @@ omega]`` (12): base position [m], roll-pitch-yaw [rad], base velocity [m/s] and 
 [rad/s], both world frame; input ``u = [f_LF, f_RF, f_LH, f_RH]`` (12), the contact forces on the
 wheels [N], world frame. The wheels are *moving* contacts: their contact points over the horizon
 come from the plan (the TO's rolling wheel trajectories, already consistent with the rolling
-constraint), and the WBC enforces rolling at 400 Hz. Dynamics, linearized about the reference at
-each knot (the lever arms about the CoM, which sits ``c_B`` below the base origin):
+constraint), and the WBC enforces rolling at 400 Hz. Dynamics (nonlinear; the lever arms about
+the CoM, which sits ``c_B`` from the base origin):
 
-    p' = v,   Theta' = E(Theta_ref)^-1 omega,   v' = sum f / m + g,
-    omega' = I_W^-1 sum (r_i - c) x f_i,   c = p + R_ref c_B,
+    p' = v,   Theta' = E(Theta)^-1 omega,   v' = sum f / m + g,
+    I_W omega' = sum (r_i - c) x f_i - omega x I_W omega,   c = p + R(Theta) c_B,
 
-discretized exactly for the frozen interval matrices (4th-order series, i.e. RK4 on the
-linear model) over ``N`` knots of ``knot_dt`` (1 s horizon by default).
+one RK4 step per knot interval of ``knot_dt`` over ``N`` knots (1 s horizon by default).
+
+**Real-time iteration**: at each update the RK4 steps are linearized about the previous plan
+shifted in time (the reference before the first plan) with casadi-generated derivatives, mapped
+over the horizon and compiled to C (`controllers.codegen`), and one QP is solved.
 
 **Cost**: tracking of the reference base pose and twist (quadratic, `MpcConfig` weights), of the
 reference forces (this penalizes force changes the plan did not ask for), and of the reference
@@ -30,9 +33,8 @@ limits of every leg (its contact Jacobian at the reference's IK posture maps its
 joint torques). The wheels' swing paths (and so the swing height) come from the TO through the IK:
 this model does not re-plan them; the WBC tracks them and enforces rolling at 400 Hz.
 
-**Solver**: one sparse QP per update (the model is linear about the reference, so the real-time
-iteration is a single QP), OSQP with a fixed sparsity pattern (only values change), forces scaled
-by 100 N, warm-started from the previous solution *shifted in time*. The feedback gains K come
+**Solver**: one sparse QP per update, OSQP with a fixed sparsity pattern (only values change),
+forces scaled by 100 N, warm-started from the previous solution *shifted in time*. The feedback gains K come
 from the Riccati recursion of the QP's own model and cost, with the forces of wheels in the air
 eliminated (K never commands force on a lifted wheel). A failed solve keeps the previous policy
 (it is indexed by absolute time, so it stays time-shifted) and is counted.
@@ -43,11 +45,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 import osqp
 import pinocchio as pin
 from scipy import sparse
 
+from controllers.codegen import compiled
 from controllers.reference import ControlReference
 from wl_envs.errors import ConfigError
 from wl_envs.robot.indices import WHEEL_JOINT_SLOTS
@@ -80,6 +84,7 @@ class MpcConfig:
             itself needs 80 N m at the hind hips while the front pair is over the gap, and the
             MPC's torque-feasible plan lets the base sink where the WBC's soft limits fight it).
         eps: OSQP's absolute and relative tolerance.  max_iter: OSQP's iteration cap.
+        polish: OSQP's solution polishing (an exact solve on the detected active set).
     """
 
     horizon_s: float = 1.0
@@ -98,6 +103,7 @@ class MpcConfig:
     torque_margin: float = 0.95
     eps: float = 1e-4
     max_iter: int = 400
+    polish: bool = False
 
     def __post_init__(self):
         if self.knot_dt <= 0 or self.horizon_s < 2 * self.knot_dt:
@@ -197,6 +203,46 @@ def _leg_torque_maps(robot: PinRobot, reference: ControlReference) -> tuple[np.n
     return maps, offsets
 
 
+def _srb_step_linearization(mass: float, inertia_B: np.ndarray, com_B: np.ndarray, h: float) -> ca.Function:
+    """casadi: (x, u, r) -> (F, dF/dx, dF/du) of one RK4 step of length h of the single rigid body,
+    u the forces in units of F_SCALE held over the step, r the four contact points (12,) [m].
+
+    p' = v;  Theta' = E(Theta)^-1 omega;  v' = sum f / m + g;
+    omega' = R I_B^-1 R^T (sum (r_i - c) x f_i - omega x R I_B R^T omega),  c = p + R c_B.
+    """
+    x = ca.SX.sym("x", NX)
+    u = ca.SX.sym("u", NU)
+    r = ca.SX.sym("r", NU)
+    I_B = ca.DM(inertia_B)
+    I_B_inv = ca.DM(np.linalg.inv(inertia_B))
+    c_B = ca.DM(com_B)
+
+    def rhs(xx):
+        roll, pitch, yaw = xx[3], xx[4], xx[5]
+        cr, sr, cp, sp, cy, sy = ca.cos(roll), ca.sin(roll), ca.cos(pitch), ca.sin(pitch), ca.cos(yaw), ca.sin(yaw)
+        R = ca.vertcat(
+            ca.horzcat(cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+            ca.horzcat(sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+            ca.horzcat(-sp, cp * sr, cp * cr),
+        )
+        w = xx[9:12]
+        roll_rate = (cy * w[0] + sy * w[1]) / cp
+        euler_rate = ca.vertcat(roll_rate, -sy * w[0] + cy * w[1], w[2] + sp * roll_rate)
+        f = [u[3 * i : 3 * i + 3] * F_SCALE for i in range(4)]
+        com = xx[0:3] + R @ c_B
+        moment = sum(ca.cross(r[3 * i : 3 * i + 3] - com, f[i]) for i in range(4))
+        moment -= ca.cross(w, R @ (I_B @ (R.T @ w)))
+        acc = (f[0] + f[1] + f[2] + f[3]) / mass + ca.DM(GRAVITY)
+        return ca.vertcat(xx[6:9], euler_rate, acc, R @ (I_B_inv @ (R.T @ moment)))
+
+    k1 = rhs(x)
+    k2 = rhs(x + 0.5 * h * k1)
+    k3 = rhs(x + 0.5 * h * k2)
+    k4 = rhs(x + h * k3)
+    F = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("srb_step", [x, u, r], [F, ca.jacobian(F, x), ca.jacobian(F, u)])
+
+
 def _skew(v):
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
@@ -223,6 +269,8 @@ class FeedbackMpc:
         if cfg.torque_limits:
             self._torque_map, self._torque_offset = _leg_torque_maps(robot, reference)
         self.N = cfg.n_knots
+        step = _srb_step_linearization(self.mass, self.inertia_B, self.com_B, cfg.knot_dt)
+        self._linearize = compiled(step.map(self.N))
         self._build_structure()
         self.reset()
 
@@ -300,6 +348,7 @@ class FeedbackMpc:
     def reset(self) -> None:
         """Forget the plan and the warm start; zero the counters (call at episode start)."""
         self.plan: MpcPlan | None = None
+        self._model = None
         self._z = None
         self._y = None
         self.stats = MpcStats()
@@ -315,34 +364,12 @@ class FeedbackMpc:
         contact_pt = ref.wheel_centre[idx] - self.wheel_radius * ref.normal[idx]
         return idx, x, contact_pt
 
-    def _interval_model(self, x_ref, f_ref, contact_pts, R_ref):
-        """(Phi, G, c) of one interval, G per scaled force."""
-        h = self.config.knot_dt
-        A = np.zeros((NX, NX))
-        B = np.zeros((NX, NU))
-        c = np.zeros(NX)
-        A[0:3, 6:9] = np.eye(3)
-        A[3:6, 9:12] = np.linalg.inv(_euler_rate_matrix(x_ref[3:6]))
-        I_W = R_ref @ self.inertia_B @ R_ref.T
-        I_inv = np.linalg.inv(I_W)
-        com = x_ref[0:3] + R_ref @ self.com_B
-        total = f_ref.sum(axis=0)
-        for leg in range(4):
-            B[6:9, 3 * leg : 3 * leg + 3] = np.eye(3) / self.mass
-            B[9:12, 3 * leg : 3 * leg + 3] = I_inv @ _skew(contact_pts[leg] - com)
-        # (r - c) x f linearized in p about p_ref: + [f_ref]x (p - p_ref)
-        A[9:12, 0:3] = I_inv @ _skew(total)
-        c[6:9] = GRAVITY
-        c[9:12] = -I_inv @ _skew(total) @ x_ref[0:3]
-        Ah = A * h
-        A2 = Ah @ Ah
-        A3 = A2 @ Ah
-        Phi = np.eye(NX) + Ah + A2 / 2 + A3 / 6 + A3 @ Ah / 24
-        Gam = h * (np.eye(NX) + Ah / 2 + A2 / 6 + A3 / 24)
-        return Phi, Gam @ B * F_SCALE, Gam @ c
+    def update(self, t: float, x: np.ndarray, keep_model: bool = False) -> bool:
+        """Re-solve from the measured state `x` (12,) at time `t` [s]; True when a new plan was made.
 
-    def update(self, t: float, x: np.ndarray) -> bool:
-        """Re-solve from the measured state `x` (12,) at time `t` [s]; True when a new plan was made."""
+        `keep_model` re-uses the local model (linearization) of the last update at the same `t`
+        instead of linearizing again: the QP then differs only in x0 (its sensitivity to x0 is K).
+        """
         cfg, N = self.config, self.N
         t_start = time.perf_counter()
         self.stats.updates += 1
@@ -354,12 +381,29 @@ class FeedbackMpc:
         contact = self.reference.contact[mid]
         f_ref = self.reference.wheel_force[idx[:-1]] * contact[..., None]
 
+        # the real-time iteration's linearization point: the previous plan shifted in time (the
+        # reference before the first plan), with the measured state at the first knot
+        if keep_model and self._model is not None and self._model[0] == t:
+            _, x_lin, u_lin, F, A_all, B_all = self._model
+        else:
+            if self.plan is not None:
+                guess = self._shifted_guess(t, x0)
+                x_lin = np.vstack([x0, guess[: (N - 1) * NX].reshape(N - 1, NX)])
+                u_lin = guess[N * NX :].reshape(N, NU)
+            else:
+                x_lin = np.vstack([x0, x_ref[1:N]])
+                u_lin = f_ref.reshape(N, NU) / F_SCALE
+            F, A_all, B_all = self._linearize(x_lin.T, u_lin.T, contact_pts[:N].reshape(N, NU).T)
+            F, A_all, B_all = np.asarray(F), np.asarray(A_all), np.asarray(B_all)
+            self._model = (t, x_lin, u_lin, F, A_all, B_all)
         dyn = np.empty(self._n_dyn_entries)
         beq = np.empty(N * NX)
         models = []
         pos = 0
         for k in range(N):
-            Phi, G, c = self._interval_model(x_ref[k], f_ref[k], contact_pts[k], self.reference.base_R[idx[k]])
+            Phi = A_all[:, k * NX : (k + 1) * NX]
+            G = B_all[:, k * NU : (k + 1) * NU]
+            c = F[:, k] - Phi @ x_lin[k] - G @ u_lin[k]
             models.append((Phi, G))
             dyn[pos : pos + NX] = 1.0
             pos += NX
@@ -421,7 +465,7 @@ class FeedbackMpc:
                 verbose=False,
                 eps_abs=cfg.eps,
                 eps_rel=cfg.eps,
-                polishing=False,
+                polishing=cfg.polish,
                 max_iter=cfg.max_iter,
                 warm_starting=True,
                 check_termination=10,
@@ -490,30 +534,12 @@ class FeedbackMpc:
 def simulate_srb(
     mpc: FeedbackMpc, x0: np.ndarray, duration: float, dt: float = 0.0025, t0: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Closed loop of the MPC on its own (nonlinear) single-rigid-body model: updates at the MPC's
-    rate, the policy u* + K dx applied every `dt` [s], RK4 steps, contact points from the plan.
-
-    Returns (times (n,), states (n, 12)). The model: p' = v, Theta' = E(Theta)^-1 omega,
-    v' = sum f / m + g, I omega' = sum (r_i - c) x f_i - omega x I omega, c = p + R c_B.
-    """
-    from wl_envs.rotations import euler_to_matrix
-
+    """Closed loop of the MPC on its own nonlinear single-rigid-body model (the module
+    docstring's): updates at the MPC's rate, the policy u* + K dx held over each RK4 step of `dt`
+    [s], contact points from the plan. Returns (times (n,), states (n, 12))."""
     ref = mpc.reference
     every = max(1, round(1.0 / (mpc.config.update_rate_hz * dt)))
-
-    def deriv(x, f, points):
-        R = euler_to_matrix(x[3:6])
-        I_W = R @ mpc.inertia_B @ R.T
-        com = x[0:3] + R @ mpc.com_B
-        moment = sum(np.cross(points[i] - com, f[i]) for i in range(4)) - np.cross(x[9:12], I_W @ x[9:12])
-        return np.concatenate(
-            [
-                x[6:9],
-                np.linalg.solve(_euler_rate_matrix(x[3:6]), x[9:12]),
-                f.sum(axis=0) / mpc.mass + GRAVITY,
-                np.linalg.solve(I_W, moment),
-            ]
-        )
+    step = _srb_step_linearization(mpc.mass, mpc.inertia_B, mpc.com_B, dt)
 
     n = round(duration / dt) + 1
     xs = np.zeros((n, NX))
@@ -527,10 +553,6 @@ def simulate_srb(
         f = mpc.plan.policy(t, x).reshape(4, 3)
         f[~ref.contact[k]] = 0.0
         points = ref.wheel_centre[k] - mpc.wheel_radius * ref.normal[k]
-        k1 = deriv(x, f, points)
-        k2 = deriv(x + 0.5 * dt * k1, f, points)
-        k3 = deriv(x + 0.5 * dt * k2, f, points)
-        k4 = deriv(x + dt * k3, f, points)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = np.asarray(step(x, f.reshape(-1) / F_SCALE, points.reshape(-1))[0]).reshape(-1)
         xs[i + 1] = x
     return t0 + dt * np.arange(n), xs
