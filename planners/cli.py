@@ -10,6 +10,7 @@ from planners.to.feasibility import feasibility_report, passes
 from planners.to.formulation import TOConfig
 from planners.to.solver import plan
 from wl_envs.errors import PlanningError, WlEnvsError
+from wl_envs.robot.params import default_robot_params
 from wl_envs.scenarios import SCENARIOS, make_scenario
 
 
@@ -57,11 +58,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plot", action="store_true", help="also write a PNG: phases, base, wheel heights, forces")
     parser.add_argument("--check-dt", type=float, default=0.01, help="step of the feasibility check [s] (0.01)")
     parser.add_argument("--max-cpu-time", type=float, default=TOConfig.max_cpu_time, help="IPOPT CPU-time cap [s]")
+    parser.add_argument(
+        "--mass-scale",
+        type=float,
+        default=1.0,
+        help="plan with this factor times the robot's mass (0.5: the thesis's half-mass plans; default 1)",
+    )
     parser.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     args = parser.parse_args(argv)
     if args.all == (args.scenario is not None):
         parser.error("give one SCENARIO or --all")
-    config = TOConfig(max_cpu_time=args.max_cpu_time)
+    if not args.mass_scale > 0:
+        parser.error(f"--mass-scale must be > 0, got {args.mass_scale}")
+    mass = None if args.mass_scale == 1.0 else args.mass_scale * default_robot_params().total_mass
+    config = TOConfig(max_cpu_time=args.max_cpu_time, mass=mass)
     try:
         if args.all:
             results = [

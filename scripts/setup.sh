@@ -21,5 +21,5 @@ PYTHON=${PYTHON:-python3}
 .venv/bin/python -m pip install -q --upgrade pip
 # the CPU build of torch first, so that the 'learn' extra does not pull a CUDA build
 .venv/bin/python -m pip install -q "torch==2.13.0"
-.venv/bin/python -m pip install -q -e ".[dev,learn]"
+.venv/bin/python -m pip install -q -e ".[dev,learn,cluster]"
 echo "setup: done ($(.venv/bin/python -c 'import wl_envs, mujoco; print("wl_envs", wl_envs.__version__, "mujoco", mujoco.__version__)'))"

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wl_envs.errors import ConfigError
+from wl_envs.errors import ConfigError, UnknownNameError
 from wl_envs.gaits import ContactSchedule, periodic_schedule, terrain_schedule
 from wl_envs.robot.params import LEGS, RobotParams
 from wl_envs.scenarios import SCENARIOS, Scenario
@@ -143,9 +143,36 @@ def kinematic_reference(scenario: Scenario, params: RobotParams) -> Trajectory:
     )
 
 
-def cached_reference_path(name: str) -> Path:
+# shipped reference sets: the TO with the robot's own model, and with half its mass (the
+# thesis's hardware runs planned with half the true mass, §3.4; the benchmark's mass_mismatch)
+REFERENCE_VARIANTS = {"nominal": 1.0, "half_mass": 0.5}
+
+
+def cached_reference_path(name: str, variant: str = "nominal") -> Path:
     """Where the shipped reference of a registered scenario lives (it may not exist)."""
-    return Path(str(resources.files("wl_envs") / "data" / "references" / f"{name}.npz"))
+    if variant not in REFERENCE_VARIANTS:
+        raise UnknownNameError("reference variant", variant, REFERENCE_VARIANTS)
+    folder = resources.files("wl_envs") / "data" / "references"
+    if variant != "nominal":
+        folder = folder / variant
+    return Path(str(folder / f"{name}.npz"))
+
+
+def load_reference_variant(name: str, params: RobotParams, variant: str) -> Trajectory:
+    """The shipped TO reference of registered scenario `name` planned with the model of
+    `variant` (`REFERENCE_VARIANTS`: the robot's mass times a factor). Raises ConfigError when it
+    is not shipped (``wl-plan NAME --mass-scale S --out ...`` makes one)."""
+    path = cached_reference_path(name, variant)
+    if not path.exists():
+        raise ConfigError(
+            f"no {variant!r} reference shipped for {name!r} (expected {path}); "
+            f"make it with: wl-plan {name} --mass-scale {REFERENCE_VARIANTS[variant]} --out {path}"
+        )
+    trajectory = Trajectory.load(path)
+    expected = REFERENCE_VARIANTS[variant] * params.total_mass
+    if abs(trajectory.meta["mass"] - expected) > 1e-6:
+        raise ConfigError(f"{path} was planned for {trajectory.meta['mass']} kg; {variant!r} expects {expected} kg")
+    return trajectory
 
 
 def load_reference(scenario: Scenario, params: RobotParams) -> Trajectory:
