@@ -44,6 +44,7 @@ import pandas as pd
 from tqdm import tqdm
 
 import wl_envs
+from controllers.policy import rollout
 from wl_envs.errors import UnknownNameError
 
 KEY = ["scenario", "controller", "condition", "seed"]
@@ -162,15 +163,8 @@ def run_episode(task: Task, figure_dir: Path | None = None, video_dir: Path | No
     t0 = time.perf_counter()
     policy = CONTROLLERS[task.controller](env)
     setup_s = time.perf_counter() - t0
-    obs, _ = env.reset(seed=task.env_seed)
-    policy.reset()
-    info: dict = {}
-    steps, terminated, truncated = 0, False, False
     t0 = time.perf_counter()
-    while not (terminated or truncated):
-        action, _ = policy.predict(obs, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(action)
-        steps += 1
+    steps, _, info = rollout(env, policy, seed=task.env_seed)
     wall = time.perf_counter() - t0
     base = env.unwrapped
     errors = base.tracking_errors()

@@ -63,12 +63,12 @@ def plot_episode(env, path: str | Path, title: str = "") -> Path:
         ax.set_xlim(0, max(ref.duration, log.t[-1]))
         ax.grid(alpha=0.3)
     fig.suptitle(title + "   (dashed: reference, solid: measured)")
-    fig.savefig(path, dpi=80)
+    fig.savefig(path, dpi=70)
     plt.close(fig)
     return path
 
 
-def render_video(env, path: str | Path, fps: int = 25, width: int = 480, height: int = 320) -> Path | None:
+def render_video(env, path: str | Path, fps: int = 20, width: int = 320, height: int = 240) -> Path | None:
     """Replay the episode just run in `env` offscreen from its logged states and write an animated
     GIF at `fps`; None when no OpenGL backend is available (set ``MUJOCO_GL=egl`` headless)."""
     import imageio.v2 as imageio

@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from common import pin_to_one_core  # benchmarks/common.py (scripts run from this folder)
 
 from controllers.expert import ExpertPolicy
 from controllers.mpc import MpcConfig
@@ -99,11 +100,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("results"))
     args = parser.parse_args(argv)
-    pinned = "not pinned"
-    if hasattr(os, "sched_setaffinity"):
-        core = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {core})
-        pinned = f"pinned to core {core}"
+    pinned = pin_to_one_core()
     rows = []
     for label, settings in SETTINGS.items():
         for name in ("TrotForward", "Gap"):

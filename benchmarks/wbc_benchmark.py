@@ -29,19 +29,12 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from common import pin_to_one_core  # benchmarks/common.py (scripts run from this folder)
 
 import wl_envs
 from baselines.wbc_only import WbcOnlyPolicy
 from controllers.qp import QP_SOLVERS, solve_qp
 from wl_envs.env import WheeledLeggedEnv
-
-
-def _pin_to_one_core() -> str:
-    if hasattr(os, "sched_setaffinity"):
-        core = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {core})
-        return f"pinned to core {core}"
-    return "not pinned"
 
 
 def _episode(name: str, solver: str = "daqp", record: bool = False) -> dict:
@@ -126,7 +119,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument("--scenarios", default=",".join(wl_envs.SCENARIOS))
     args = parser.parse_args(argv)
-    pinned = _pin_to_one_core()
+    pinned = pin_to_one_core()
     episodes = [_episode(n, record=n in ("TrotForward", "Gap")) for n in args.scenarios.split(",")]
     problems = [p for e in episodes for p in e.pop("problems")]
     comparison = _solver_comparison(problems)

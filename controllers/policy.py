@@ -96,3 +96,21 @@ class WbcPolicy:
             "wbc_solve_ms_p99": float(np.percentile(solve, 99)) if len(solve) else float("nan"),
             "wbc_tick_ms_median": float(np.median(tick)) if len(tick) else float("nan"),
         }
+
+
+def rollout(env, policy, seed: int | None = 0) -> tuple[int, bool, dict]:
+    """Run one episode of `policy` in `env` from ``reset(seed=seed)`` to termination or truncation
+    (or the reference's end on an env without a time limit).
+
+    Returns (steps, terminated, last info). The episode is scored afterwards from the env:
+    ``env.unwrapped.tracking_errors()``.
+    """
+    obs, info = env.reset(seed=seed)
+    policy.reset()
+    limit = unwrap_env(env).max_episode_steps
+    steps, terminated, truncated = 0, False, False
+    while not (terminated or truncated) and steps < limit:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+    return steps, bool(terminated), info

@@ -9,6 +9,7 @@ import pytest
 
 import wl_envs
 from baselines.wbc_only import WbcOnlyPolicy
+from controllers.policy import rollout
 from wl_envs.errors import ConfigError
 
 # mean base error bounds [m]: measured 0.0004 (Drive) ... 0.027 (Gap) on this WBC, see results/
@@ -19,13 +20,8 @@ BOUND = {"Drive": 0.005, "TrotForward": 0.02, "TrotCurve": 0.02}
 def test_completes_the_scenario(name):
     env = gym.make(f"wl_envs/{name}-v0")
     policy = WbcOnlyPolicy(env)
-    obs, _ = env.reset(seed=0)
-    done = False
-    while not done:
-        action, _ = policy.predict(obs)
-        obs, _, terminated, truncated, info = env.step(action)
-        assert not terminated, f"{name}: fell at t = {info['time']:.2f} s"
-        done = truncated
+    _, terminated, info = rollout(env, policy)
+    assert not terminated, f"{name}: fell at t = {info['time']:.2f} s"
     errors = env.unwrapped.tracking_errors()
     assert errors.coverage == 1.0
     assert errors.position_m <= BOUND.get(name, 0.05)

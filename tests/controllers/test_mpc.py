@@ -11,6 +11,7 @@ import controllers.mpc as mpc_module
 import wl_envs
 from controllers.expert import ExpertPolicy
 from controllers.mpc import MpcConfig, simulate_srb
+from controllers.policy import rollout
 from wl_envs.env import WheeledLeggedEnv
 from wl_envs.rotations import matrix_to_euler
 
@@ -100,13 +101,8 @@ def test_failed_solves_keep_the_last_plan_and_never_nan(monkeypatch):
 def test_expert_completes_the_scenario(name):
     env = gym.make(f"wl_envs/{name}-v0")
     policy = ExpertPolicy(env)
-    obs, _ = env.reset(seed=0)
-    done = False
-    while not done:
-        action, _ = policy.predict(obs)
-        obs, _, terminated, truncated, info = env.step(action)
-        assert not terminated, f"{name}: fell at t = {info['time']:.2f} s"
-        done = truncated
+    _, terminated, info = rollout(env, policy)
+    assert not terminated, f"{name}: fell at t = {info['time']:.2f} s"
     errors = env.unwrapped.tracking_errors()
     assert errors.coverage == 1.0 and errors.position_m <= 0.075
     assert info["is_success"]

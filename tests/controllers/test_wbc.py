@@ -8,6 +8,7 @@ import pinocchio as pin
 
 import controllers.wbc as wbc_module
 from baselines.wbc_only import WbcOnlyPolicy
+from controllers.policy import rollout
 from controllers.qp import QpResult
 from controllers.wbc import WbcTarget, WholeBodyController, effective_contact
 from wl_envs.env import WheeledLeggedEnv
@@ -158,11 +159,8 @@ def test_early_and_late_touchdown():
 def test_stands_ten_seconds(params):
     env = WheeledLeggedEnv("Drive", goal_xy=(0.0, 0.0), duration=10.0, log_contact_forces=True)
     policy = WbcOnlyPolicy(env)
-    obs, _ = env.reset(seed=0)
-    for _ in range(env.max_episode_steps):
-        action, _ = policy.predict(obs)
-        obs, _, terminated, _, _ = env.step(action)
-        assert not terminated
+    _, terminated, _ = rollout(env, policy)
+    assert not terminated
     log = env.rollout_log()
     settle = round(0.5 / env.control_dt)
     drift = np.linalg.norm(log.base_pos[settle:] - log.base_pos[settle], axis=1).max()
@@ -176,11 +174,8 @@ def test_drives_two_metres_on_the_reference():
     env = WheeledLeggedEnv("Drive")
     assert np.linalg.norm(env.reference.base_pos[-1] - env.reference.base_pos[0]) >= 2.0 - 1e-9
     policy = WbcOnlyPolicy(env)
-    obs, _ = env.reset(seed=0)
-    for _ in range(env.max_episode_steps):
-        action, _ = policy.predict(obs)
-        obs, _, terminated, _, info = env.step(action)
-        assert not terminated
+    _, terminated, info = rollout(env, policy)
+    assert not terminated
     errors = env.tracking_errors()
     assert errors.coverage == 1.0 and errors.position_m <= 0.05
     assert info["is_success"]
