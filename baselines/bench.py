@@ -26,6 +26,7 @@ scenario, the expert, nominal).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -44,11 +45,11 @@ import pandas as pd
 from tqdm import tqdm
 
 import wl_envs
+from baselines.executor import execute
 from controllers.policy import rollout
 from wl_envs.errors import UnknownNameError
 
 KEY = ["scenario", "controller", "condition", "seed"]
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 # -- controllers ---------------------------------------------------------------------------------
@@ -400,50 +401,6 @@ def run_metadata() -> dict:
 
 
 # -- execution -----------------------------------------------------------------------------------
-def _execute(tasks: list[Task], out: Path, figures: bool, videos: bool, backend: str, workers: int, address, on_done):
-    if not tasks:
-        return
-    if backend == "ray":
-        import ray
-
-        if not ray.is_initialized():
-            env_vars = dict.fromkeys(THREAD_VARS, "1")
-            if address:
-                ray.init(address=address, runtime_env={"env_vars": env_vars})
-            else:
-                ray.init(num_cpus=workers, runtime_env={"env_vars": env_vars}, include_dashboard=False)
-        remote = ray.remote(num_cpus=1)(run_task)
-        pending = [remote.remote(t, str(out), figures, videos) for t in tasks]
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            on_done(ray.get(done[0]))
-        return
-    if workers <= 1:
-        for t in tasks:
-            on_done(run_task(t, str(out), figures, videos))
-        return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    saved = {v: os.environ.get(v) for v in THREAD_VARS}
-    os.environ.update(dict.fromkeys(THREAD_VARS, "1"))  # inherited by the spawned workers
-    try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(run_task, t, str(out), figures, videos) for t in tasks]
-            try:
-                for f in as_completed(futures):
-                    on_done(f.result())
-            except KeyboardInterrupt:
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
 QUICK = {"conditions": "all", "seeds": 1, "videos": False}
 FULL = {"conditions": "all", "seeds": 5, "videos": True}
 
@@ -525,7 +482,8 @@ def main(argv: list[str] | None = None) -> int:
         bar.update()
 
     try:
-        _execute(tasks, out, not args.no_figures, videos, args.backend, args.workers, args.address, on_done)
+        work = functools.partial(run_task, out=str(out), figures=not args.no_figures, videos=videos)
+        execute(work, tasks, on_done, args.backend, args.workers, args.address)
     finally:
         bar.close()
     df = load_episodes(out)

@@ -8,6 +8,7 @@ iterate) when IPOPT does not report success.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import time
 from dataclasses import dataclass
 
@@ -76,12 +77,33 @@ def check_reachable(scenario: Scenario) -> None:
         )
 
 
+_SOLVERS: dict[str, ca.Function] = {}
+_SOLVER_CACHE_SIZE = 4
+
+
+def _solver(nlp: NlpFormulation, options: dict) -> ca.Function:
+    """IPOPT for this NLP, re-used across scenarios with the same structure.
+
+    The start and goal poses enter the NLP only through variable bounds and the initial point, so
+    scenarios of one family (gait, terrain, duration) share one expression graph: its serialized
+    form keys a small in-process cache, which saves nlpsol's setup (~13 s for a trot) on each
+    solve after the first (dataset generation, benchmarks)."""
+    graph = ca.Function("nlp", [nlp.w], [nlp.f, nlp.g]).serialize()
+    key = hashlib.sha256((graph + repr(sorted(options.items()))).encode()).hexdigest()
+    if key not in _SOLVERS:
+        if len(_SOLVERS) >= _SOLVER_CACHE_SIZE:
+            _SOLVERS.pop(next(iter(_SOLVERS)))
+        _SOLVERS[key] = ca.nlpsol("to", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, options)
+    return _SOLVERS[key]
+
+
 def plan(
     scenario: Scenario | str,
     robot: RobotParams | None = None,
     config: TOConfig | None = None,
     initial_guess: Trajectory | np.ndarray | None = None,
     verbose: bool = False,
+    warm_start: bool = False,
 ) -> TOResult:
     """Solve the TO of `scenario`.
 
@@ -93,6 +115,8 @@ def plan(
             (its contact flags give the gait); or a full decision vector laid out as the
             heuristic initialization's (`TOResult.layout`).
         verbose: print IPOPT's iterations.
+        warm_start: with an `initial_guess`, start IPOPT in warm-start mode (small initial
+            barrier parameter, minimal bound push): for guesses close to the solution.
     """
     if isinstance(scenario, str):
         scenario = make_scenario(scenario)
@@ -132,8 +156,19 @@ def plan(
         "ipopt.mu_strategy": "adaptive",
         "ipopt.linear_solver": "mumps",
     }
+    if warm_start and initial_guess is not None:
+        # start IPOPT near its solution: a small barrier and little push away from the bounds
+        options.update(
+            {
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-4,
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+                "ipopt.warm_start_slack_bound_push": 1e-6,
+            }
+        )
     t0 = time.perf_counter()
-    solver = ca.nlpsol("to", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, options)
+    solver = _solver(nlp, options)
     setup_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     sol = solver(x0=w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
