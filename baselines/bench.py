@@ -65,7 +65,21 @@ def _expert(env):
     return ExpertPolicy(env)
 
 
-CONTROLLERS: dict[str, Callable] = {"expert": _expert, "wbc_only": _wbc_only}
+def _learned_reference(env):
+    from baselines.learned_reference import LearnedReferencePolicy
+
+    return LearnedReferencePolicy(env)
+
+
+def _learned_reference_supports(scenario: str) -> bool:
+    from baselines.learned_reference import supports
+
+    return supports(wl_envs.SCENARIOS[scenario])
+
+
+CONTROLLERS: dict[str, Callable] = {"expert": _expert, "wbc_only": _wbc_only, "learned_reference": _learned_reference}
+# controllers that cover only some scenarios (others are not run, and show "—" in the tables)
+SUPPORTS: dict[str, Callable] = {"learned_reference": _learned_reference_supports}
 
 
 # -- conditions ----------------------------------------------------------------------------------
@@ -467,7 +481,7 @@ def main(argv: list[str] | None = None) -> int:
         for c in controllers
         for s in scenarios
         for seed in range(seeds)
-        if Task(s, c, k, seed).key not in finished
+        if Task(s, c, k, seed).key not in finished and (c not in SUPPORTS or SUPPORTS[c](s))
     ]
     print(f"wl-bench: {len(tasks)} episodes to run, {len(finished)} already recorded in {out / 'episodes'}")
     bar = tqdm(total=len(tasks), unit="episode", disable=not tasks)

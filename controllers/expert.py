@@ -17,6 +17,7 @@ from controllers.mpc import GRAVITY, FeedbackMpc, MpcConfig
 from controllers.policy import WbcPolicy
 from controllers.wbc import WbcConfig, WbcTarget
 from wl_envs.rotations import euler_to_matrix
+from wl_envs.trajectory import Trajectory
 
 
 class ExpertPolicy(WbcPolicy):
@@ -24,8 +25,14 @@ class ExpertPolicy(WbcPolicy):
 
     name = "expert"
 
-    def __init__(self, env, mpc_config: MpcConfig | None = None, wbc_config: WbcConfig | None = None):
-        super().__init__(env, wbc_config)
+    def __init__(
+        self,
+        env,
+        mpc_config: MpcConfig | None = None,
+        wbc_config: WbcConfig | None = None,
+        reference: Trajectory | None = None,
+    ):
+        super().__init__(env, wbc_config, reference)
         self.mpc = FeedbackMpc(self.env.robot, self.reference, mpc_config)
         self.update_every = max(1, round(1.0 / (self.mpc.config.update_rate_hz * self.env.control_dt)))
         self.predictions: list = []  # (t0, x*) of every update, for plots (thesis Fig. 3.3)

@@ -18,6 +18,7 @@ from controllers.reference import ControlReference
 from controllers.wbc import WbcConfig, WbcTarget, WholeBodyController
 from planners.ik import solve_ik
 from wl_envs.errors import ConfigError
+from wl_envs.trajectory import Trajectory
 
 
 def unwrap_env(env):
@@ -33,20 +34,25 @@ class WbcPolicy:
 
     Subclasses provide `target(k, q, v)`, the WBC target at control step k for the measured
     pinocchio state (q, v). Actions are torques over the limits (the env's torque mode).
+    `reference` replaces the env's reference as what the controller tracks (e.g. a learned
+    trajectory); the env still scores against its own.
     """
 
     name = "wbc"
 
-    def __init__(self, env, wbc_config: WbcConfig | None = None):
+    def __init__(self, env, wbc_config: WbcConfig | None = None, reference: Trajectory | None = None):
         base = unwrap_env(env)
         if base.action_mode != "torque":
             raise ConfigError(
                 f"{type(self).__name__} needs action_mode='torque' (400 Hz torques), got {base.action_mode!r}"
             )
         self.env = base
-        self.joints = solve_ik(base.reference, base.robot, base.terrain)
+        # what the controller tracks: the env's reference unless told otherwise (the episode is
+        # scored against the env's reference either way)
+        self.trajectory = reference if reference is not None else base.reference
+        self.joints = solve_ik(self.trajectory, base.robot, base.terrain)
         self.reference = ControlReference.from_trajectory(
-            base.reference, self.joints, base.terrain, base.robot, base.control_dt
+            self.trajectory, self.joints, base.terrain, base.robot, base.control_dt
         )
         cfg = wbc_config or WbcConfig(mu=base.terrain.friction)
         self.wbc = WholeBodyController(base.robot, base.terrain, cfg)

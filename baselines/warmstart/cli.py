@@ -1,0 +1,132 @@
+"""`wl-warmstart generate | train | eval`: the learned TO warm-start, end to end.
+
+wl-warmstart generate --family trot --n 60 --data runs/warmstart      # TO solves, resumable
+wl-warmstart train --family trot --data runs/warmstart --out trot.pt  # PCA + MLP, prints losses
+wl-warmstart eval --family trot --data runs/warmstart --checkpoint trot.pt --out results
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from baselines.executor import BACKENDS
+from baselines.warmstart.families import FAMILIES
+from wl_envs.errors import WlEnvsError
+
+
+def _families(value: str) -> list[str]:
+    names = list(FAMILIES) if value == "all" else value.split(",")
+    bad = [n for n in names if n not in FAMILIES]
+    if bad:
+        raise argparse.ArgumentTypeError(f"unknown family {bad[0]!r}; valid families are: {', '.join(FAMILIES)}")
+    return names
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="wl-warmstart", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--family", type=_families, default=list(FAMILIES), help=f"comma list or all ({', '.join(FAMILIES)})"
+    )
+    common.add_argument("--data", type=Path, default=Path("runs/warmstart"), help="dataset folder")
+    common.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    common.add_argument("--backend", choices=BACKENDS, default="process")
+    g = sub.add_parser("generate", parents=[common], help="solve the TO of N randomized members per family")
+    g.add_argument("--n", type=int, default=60, help="samples per family (10%% test, 10%% validation)")
+    t = sub.add_parser("train", parents=[common], help="fit the model; --out is a file (one family) or a folder")
+    t.add_argument("--out", type=Path, default=None, help="checkpoint path or folder (default: the shipped ones)")
+    t.add_argument("--components", type=int, default=12, help="PCA components (0: a direct MLP)")
+    t.add_argument("--epochs", type=int, default=3000)
+    e = sub.add_parser("eval", parents=[common], help="heuristic vs learned vs nearest neighbour on the test split")
+    e.add_argument("--checkpoint", type=Path, default=None, help="checkpoint file or folder (default: shipped)")
+    e.add_argument("--out", type=Path, default=Path("results"), help="where warmstart_eval.csv goes")
+    args = parser.parse_args(argv)
+    try:
+        return {"generate": _generate, "train": _train, "eval": _eval}[args.command](args)
+    except WlEnvsError as err:
+        print(f"wl-warmstart: {err}", file=sys.stderr)
+        return 2
+
+
+def _generate(args) -> int:
+    from baselines.warmstart.dataset import generate
+
+    for name in args.family:
+        bar = tqdm(desc=f"{name}", unit="solve")
+        n = generate(name, args.n, args.data, args.backend, args.workers, progress=lambda r, bar=bar: bar.update())
+        bar.close()
+        print(f"{name}: {n} solved now, {args.n} in {args.data / name}")
+    return 0
+
+
+def _checkpoint_path(base: Path | None, name: str, single: bool) -> Path:
+    from baselines.warmstart.model import shipped_checkpoint
+
+    if base is None:
+        return shipped_checkpoint(name)
+    return base if (single and base.suffix == ".pt") else base / f"{name}.pt"
+
+
+def _train(args) -> int:
+    from baselines.warmstart.dataset import load
+    from baselines.warmstart.model import WarmStartModel
+
+    for name in args.family:
+        data = load(name, args.data)
+        train, val = data.part("train"), data.part("val")
+        if len(train) < 3:
+            print(
+                f"{name}: only {len(train)} training samples in {args.data / name}; run generate first", file=sys.stderr
+            )
+            return 2
+        model, hist = WarmStartModel.fit(train, val, n_components=args.components, epochs=args.epochs)
+        _, hist_direct = WarmStartModel.fit(train, val, n_components=0, epochs=args.epochs)
+        path = model.save(_checkpoint_path(args.out, name, len(args.family) == 1))
+        print(
+            f"{name}: {len(train)} train / {len(val)} val; validation loss (standardized MSE) "
+            f"{hist['val_loss_init']:.3f} at init -> {hist['val_loss']:.4f} "
+            f"(PCA floor {hist['pca_floor_val_loss']:.4f}); "
+            f"direct MLP: {hist_direct['val_loss']:.4f}; {hist['train_time_s']:.1f} s; saved {path}"
+        )
+    return 0
+
+
+def _eval(args) -> int:
+    from baselines.warmstart.evaluate import evaluate, summarize
+
+    ckpts = {n: _checkpoint_path(args.checkpoint, n, len(args.family) == 1) for n in args.family}
+    bar = tqdm(desc="eval", unit="sample")
+    samples = evaluate(args.family, args.data, ckpts, args.workers, args.backend, progress=lambda r: bar.update())
+    bar.close()
+    args.out.mkdir(parents=True, exist_ok=True)
+    samples.to_csv(args.out / "warmstart_eval_samples.csv", index=False, float_format="%.6g")
+    overall = summarize(samples)
+    overall.to_csv(args.out / "warmstart_eval.csv", index=False, float_format="%.6g")
+    by_family = summarize(samples, by_family=True)
+    by_family.to_csv(args.out / "warmstart_eval_by_family.csv", index=False, float_format="%.6g")
+    (args.out / "warmstart_eval.json").write_text(
+        json.dumps(
+            {
+                "date": time.strftime("%Y-%m-%d"),
+                "families": args.family,
+                "checkpoints": {k: str(v) for k, v in ckpts.items()},
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+    print(overall.to_string(index=False))
+    print(by_family.to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

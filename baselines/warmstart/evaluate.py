@@ -1,0 +1,108 @@
+"""Held-out evaluation: IPOPT from the heuristic initialization vs the learned one vs the
+nearest training sample (in standardized parameters), each result re-checked on the fine grid.
+
+Each test sample is one task (`baselines.executor`); its three solves run in the same worker,
+after one untimed solve that sets up IPOPT for the family's NLP, so that no initialization pays
+the setup.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from baselines.executor import execute
+from baselines.warmstart.dataset import Dataset, load
+from baselines.warmstart.families import family
+from baselines.warmstart.model import WarmStartModel
+
+INITS = ("heuristic", "learned", "nearest")
+
+
+def nearest(train: Dataset, params: np.ndarray) -> np.ndarray:
+    """The decision vector of the training sample nearest to `params` (standardized distance)."""
+    scale = train.params.std(0) + 1e-9
+    d = np.linalg.norm((train.params - params) / scale, axis=1)
+    return train.w[int(np.argmin(d))]
+
+
+def evaluate_sample(index: int, family_name: str, data_root: str, checkpoint: str) -> list[dict]:
+    from planners.to.feasibility import feasibility_report, passes
+    from planners.to.solver import plan
+    from wl_envs.errors import PlanningError
+
+    fam = family(family_name)
+    params = fam.sample(index)
+    scenario = fam.scenario(params)
+    train = load(family_name, Path(data_root)).part("train")
+    model = WarmStartModel.load(checkpoint)
+    learned = model.predict(params)
+    inits = {"heuristic": None, "learned": learned, "nearest": nearest(train, params)}
+    try:
+        plan(scenario)  # untimed: sets up IPOPT for this structure in this worker
+    except PlanningError:
+        pass
+    rows = []
+    for name in INITS:
+        guess = inits[name]
+        row = {"family": family_name, "index": index, "init": name, "fallback": name == "learned" and guess is None}
+        try:
+            result = plan(scenario, initial_guess=guess)
+            ok = passes(feasibility_report(result, 0.01))
+            row.update(success=ok, solver_success=True, iterations=result.stats["iterations"],
+                       time_s=result.stats["solve_time_s"])  # fmt: skip
+        except PlanningError as e:
+            row.update(success=False, solver_success=False, iterations=e.stats.get("iterations", np.nan),
+                       time_s=e.stats.get("solve_time_s", np.nan))  # fmt: skip
+        rows.append(row)
+    return rows
+
+
+def evaluate(
+    family_names, data_root: Path, checkpoints: dict, workers: int = 1, backend: str = "process", progress=None
+):
+    """Per-sample rows for every test sample of each family (a DataFrame)."""
+    rows: list[dict] = []
+
+    def done(result):
+        rows.extend(result)
+        if progress:
+            progress(result)
+
+    for name in family_names:
+        test = load(name, data_root).part("test")
+        fn = functools.partial(
+            evaluate_sample, family_name=name, data_root=str(data_root), checkpoint=str(checkpoints[name])
+        )
+        execute(fn, [int(i) for i in test.index], done, backend, workers)
+    return pd.DataFrame(rows).sort_values(["family", "index", "init"], ignore_index=True)
+
+
+def summarize(samples: pd.DataFrame, by_family: bool = False) -> pd.DataFrame:
+    """One row per initialization (and family): n, success_rate (solved and passing the
+    fine-grid check), iterations_median, time_s_median, and the iteration ratio to the heuristic."""
+    keys = ["family", "init"] if by_family else ["init"]
+    out = (
+        samples.groupby(keys, sort=False)
+        .agg(
+            n=("success", "size"),
+            success_rate=("success", "mean"),
+            iterations_median=("iterations", "median"),
+            time_s_median=("time_s", "median"),
+            fallbacks=("fallback", "sum"),
+        )
+        .reset_index()
+    )
+    heur = out[out["init"] == "heuristic"].set_index(keys[:-1] or None) if by_family else None
+    if by_family:
+        out["iterations_ratio_vs_heuristic"] = [
+            heur.loc[f, "iterations_median"] / it for f, it in zip(out["family"], out["iterations_median"], strict=True)
+        ]
+    else:
+        h = float(out.loc[out["init"] == "heuristic", "iterations_median"].iloc[0])
+        out["iterations_ratio_vs_heuristic"] = h / out["iterations_median"]
+    order = {n: i for i, n in enumerate(INITS)}
+    return out.sort_values(keys, key=lambda c: c.map(order) if c.name == "init" else c, ignore_index=True)

@@ -1,0 +1,87 @@
+"""Scenario families: a registered scenario (terrain, gait, duration) with randomized goal pose.
+
+The NLP of every member of a family has one structure (the start and goal enter through bounds),
+so one decision-vector layout serves the whole family and IPOPT's setup is shared.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from wl_envs.errors import UnknownNameError
+from wl_envs.scenarios import SCENARIOS, Scenario, make_scenario
+
+PARAMS = ("goal_x", "goal_y", "goal_yaw")
+
+
+@dataclass(frozen=True)
+class Family:
+    """Attributes: name; base: the registered scenario it varies; ranges: (low, high) of each of
+    `PARAMS` [m, m, rad], sampled uniformly."""
+
+    name: str
+    base: str
+    ranges: tuple[tuple[float, float], ...]
+
+    def sample(self, index: int) -> np.ndarray:
+        """The parameters of sample `index`, from a seed derived from (family, index)."""
+        rng = np.random.default_rng(zlib.crc32(f"{self.name}/{index}".encode()))
+        lo, hi = np.array(self.ranges).T
+        return lo + (hi - lo) * rng.random(len(PARAMS))
+
+    def scenario(self, params: np.ndarray) -> Scenario:
+        x, y, yaw = (float(v) for v in params)
+        return make_scenario(self.base, goal_xy=(x, y), goal_yaw=yaw)
+
+    def params_of(self, scenario: Scenario) -> np.ndarray:
+        return np.array([scenario.goal_xy[0], scenario.goal_xy[1], scenario.goal_yaw])
+
+    def contains(self, scenario: Scenario, margin: float = 0.0) -> bool:
+        """Same terrain, gait, start and duration as the base, and the goal within the ranges
+        widened by `margin` times their span."""
+        base = SCENARIOS[self.base]
+        same = (
+            scenario.terrain == base.terrain
+            and scenario.gait == base.gait
+            and scenario.duration == base.duration
+            and scenario.start_xy == base.start_xy
+            and scenario.start_yaw == base.start_yaw
+        )
+        return same and self.in_range(self.params_of(scenario), margin)
+
+    def in_range(self, params: np.ndarray, margin: float = 0.0) -> bool:
+        lo, hi = np.array(self.ranges).T
+        span = hi - lo
+        return bool(np.all(params >= lo - margin * span) and np.all(params <= hi + margin * span))
+
+
+def split_of(index: int) -> str:
+    """train / val / test by sample index (the seed): 10% test, 10% validation."""
+    r = index % 10
+    return "test" if r == 0 else "val" if r == 1 else "train"
+
+
+FAMILIES: dict[str, Family] = {
+    f.name: f
+    for f in (
+        Family("drive", "Drive", ((1.2, 2.6), (-0.5, 0.5), (-0.6, 0.6))),
+        Family("trot", "TrotForward", ((0.8, 1.5), (-0.6, 0.6), (-0.9, 0.9))),
+    )
+}
+
+
+def family(name: str) -> Family:
+    if name not in FAMILIES:
+        raise UnknownNameError("family", name, FAMILIES)
+    return FAMILIES[name]
+
+
+def family_of(scenario: Scenario) -> Family | None:
+    """The family that holds `scenario`, or None."""
+    for f in FAMILIES.values():
+        if f.contains(scenario):
+            return f
+    return None

@@ -1,0 +1,180 @@
+"""The warm-start model: scenario parameters -> TO decision vector.
+
+A compact parameterization: the family's decision vectors, standardized per entry, projected on
+their first `n_components` principal directions (PCA by SVD of the training set); an MLP maps
+the standardized parameters to those coefficients, and the full vector is rebuilt from them.
+Chosen by measurement against an MLP predicting all ~1600 entries directly (`wl-warmstart train`
+prints both validation losses): with ~50-100 samples per family the direct MLP overfits.
+
+The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis
+and metadata (family, parameter ranges, layout size, dataset size, validation loss, versions).
+`WarmStartModel.predict` returns None for non-finite output or parameters outside the family's
+ranges (out of distribution): callers fall back to the heuristic initialization, flagged.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from baselines.warmstart.dataset import Dataset
+from baselines.warmstart.families import family
+
+
+class _Mlp(nn.Module):
+    def __init__(self, n_in: int, n_out: int, hidden: int = 64, layers: int = 2):
+        super().__init__()
+        dims = [n_in] + [hidden] * layers
+        blocks: list[nn.Module] = []
+        for a, b in itertools.pairwise(dims):
+            blocks += [nn.Linear(a, b), nn.Tanh()]
+        blocks.append(nn.Linear(dims[-1], n_out))
+        self.net = nn.Sequential(*blocks)
+
+    def forward(self, x):
+        return self.net(x)
+
+
+class WarmStartModel:
+    """PCA + MLP (see the module docstring). Build with `fit`, or `load` a checkpoint."""
+
+    def __init__(self, family_name: str, stats: dict, net: _Mlp, meta: dict):
+        self.family = family(family_name)
+        self.stats = stats  # p_mean, p_std, w_mean, w_std, basis (k, nw), c_std (k,)
+        self.net = net
+        self.meta = meta
+
+    # -- training ------------------------------------------------------------------------------
+    @classmethod
+    def fit(
+        cls,
+        train: Dataset,
+        val: Dataset,
+        n_components: int = 12,
+        epochs: int = 3000,
+        lr: float = 3e-3,
+        hidden: int = 64,
+        weight_decay: float = 1e-4,
+        seed: int = 0,
+    ) -> tuple[WarmStartModel, dict]:
+        """Train on `train`, report the loss on `val` (mean squared error of the standardized
+        decision vector) at initialization and after training. ``n_components=0`` trains the
+        direct MLP (no PCA) for comparison. Returns (model, history)."""
+        torch.manual_seed(seed)
+        P, W = train.params, train.w
+        p_mean, p_std = P.mean(0), P.std(0) + 1e-9
+        w_mean, w_std = W.mean(0), W.std(0) + 1e-6
+        Z = (W - w_mean) / w_std
+        if n_components > 0:
+            _, _, vt = np.linalg.svd(Z, full_matrices=False)
+            k = min(n_components, len(P) - 1, vt.shape[0])
+            basis = vt[:k]
+        else:  # the direct MLP: every entry of the standardized decision vector
+            k, basis = Z.shape[1], np.eye(Z.shape[1])
+        C = Z @ basis.T
+        c_std = C.std(0) + 1e-9
+        stats = {"p_mean": p_mean, "p_std": p_std, "w_mean": w_mean, "w_std": w_std, "basis": basis, "c_std": c_std}
+        net = _Mlp(P.shape[1], k, hidden)
+        model = cls(train.family, stats, net, {})
+        x = torch.tensor((P - p_mean) / p_std, dtype=torch.float32)
+        y = torch.tensor(C / c_std, dtype=torch.float32)
+        opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+        history = {"val_loss_init": model.val_loss(val), "train_loss": []}
+        t0 = time.perf_counter()
+        for epoch in range(epochs):
+            opt.zero_grad()
+            loss = ((net(x) - y) ** 2).mean()
+            loss.backward()
+            opt.step()
+            if epoch % 100 == 0 or epoch == epochs - 1:
+                history["train_loss"].append((epoch, float(loss)))
+        history["val_loss"] = model.val_loss(val)
+        history["pca_floor_val_loss"] = model.val_loss(val, pca_only=True)
+        history["train_time_s"] = time.perf_counter() - t0
+        model.meta = {
+            "family": train.family,
+            "ranges": [list(r) for r in model.family.ranges],
+            "n_train": len(train),
+            "n_val": len(val),
+            "n_components": k,
+            "hidden": hidden,
+            "layout_size": int(W.shape[1]),
+            "val_loss": history["val_loss"],
+            "val_loss_init": history["val_loss_init"],
+            "torch": torch.__version__,
+            "created": time.strftime("%Y-%m-%d %H:%M:%S"),
+        }
+        return model, history
+
+    # -- use ------------------------------------------------------------------------------------
+    def _decode(self, coeff: np.ndarray) -> np.ndarray:
+        s = self.stats
+        return (coeff * s["c_std"]) @ s["basis"] * s["w_std"] + s["w_mean"]
+
+    def predict_batch(self, params: np.ndarray) -> np.ndarray:
+        s = self.stats
+        x = torch.tensor((np.atleast_2d(params) - s["p_mean"]) / s["p_std"], dtype=torch.float32)
+        with torch.no_grad():
+            coeff = self.net(x).numpy().astype(float)
+        return self._decode(coeff)
+
+    def predict(self, params: np.ndarray, margin: float = 0.1) -> np.ndarray | None:
+        """The decision vector for `params`, or None when they lie outside the family's ranges
+        (widened by `margin` of their span) or the output is not finite."""
+        params = np.asarray(params, float)
+        if params.shape != (len(self.family.ranges),) or not np.all(np.isfinite(params)):
+            return None
+        if not self.family.in_range(params, margin):
+            return None
+        w = self.predict_batch(params)[0]
+        return w if np.all(np.isfinite(w)) else None
+
+    def val_loss(self, val: Dataset, pca_only: bool = False) -> float:
+        """Mean squared error of the standardized decision vector on `val` (with `pca_only`: of
+        the best reconstruction in the PCA basis, the floor of this model's loss)."""
+        if len(val) == 0:
+            return float("nan")
+        s = self.stats
+        if pca_only:
+            Z = (val.w - s["w_mean"]) / s["w_std"]
+            pred = (Z @ s["basis"].T) @ s["basis"] * s["w_std"] + s["w_mean"]
+        else:
+            pred = self.predict_batch(val.params)
+        return float(np.mean(((pred - val.w) / s["w_std"]) ** 2))
+
+    # -- checkpoints ------------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        payload = {
+            "family": self.family.name,
+            "stats": {k: torch.tensor(v) for k, v in self.stats.items()},
+            "state_dict": self.net.state_dict(),
+            "n_in": int(self.stats["p_mean"].shape[0]),
+            "n_out": int(self.stats["basis"].shape[0]),
+            "hidden": int(self.meta.get("hidden", 64)),
+            "meta": self.meta,
+        }
+        tmp = path.with_suffix(".tmp")
+        torch.save(payload, tmp)
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> WarmStartModel:
+        payload = torch.load(Path(path), weights_only=False)
+        net = _Mlp(payload["n_in"], payload["n_out"], payload["hidden"])
+        net.load_state_dict(payload["state_dict"])
+        net.eval()
+        stats = {k: v.numpy() for k, v in payload["stats"].items()}
+        return cls(payload["family"], stats, net, payload["meta"])
+
+
+def shipped_checkpoint(family_name: str) -> Path:
+    """The small trained checkpoint shipped with the package for `family_name`."""
+    return Path(__file__).parent / "checkpoints" / f"{family_name}.pt"
