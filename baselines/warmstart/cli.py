@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     g.add_argument("--n", type=int, default=60, help="samples per family (10%% test, 10%% validation)")
     t = sub.add_parser("train", parents=[common], help="fit the model; --out is a file (one family) or a folder")
     t.add_argument("--out", type=Path, default=None, help="checkpoint path or folder (default: the shipped ones)")
-    t.add_argument("--components", type=int, default=12, help="PCA components (0: a direct MLP)")
+    t.add_argument("--components", type=int, default=8, help="PCA components (0: a direct MLP)")
     t.add_argument("--epochs", type=int, default=3000)
     e = sub.add_parser("eval", parents=[common], help="heuristic vs learned vs nearest neighbour on the test split")
     e.add_argument("--checkpoint", type=Path, default=None, help="checkpoint file or folder (default: shipped)")

@@ -97,6 +97,15 @@ class Dataset:
     def __len__(self) -> int:
         return len(self.index)
 
+    @staticmethod
+    def concat(*parts: Dataset) -> Dataset:
+        return Dataset(
+            parts[0].family,
+            *(np.concatenate([getattr(p, k) for p in parts]) for k in ("index", "params", "w", "iterations")),
+            np.concatenate([p.solve_time_s for p in parts]),
+            np.concatenate([p.split for p in parts]),
+        )
+
 
 def load(family_name: str, root: Path) -> Dataset:
     files = sorted((Path(root) / family_name).glob("*.npz"), key=lambda p: int(p.stem))

@@ -29,6 +29,14 @@ def nearest(train: Dataset, params: np.ndarray) -> np.ndarray:
     return train.w[int(np.argmin(d))]
 
 
+def initializations(model: WarmStartModel, train: Dataset, params: np.ndarray) -> tuple[dict, dict]:
+    """The three initial guesses for `params` (None: the heuristic) and whether each fell back to
+    the heuristic (the learned one does on non-finite or out-of-range output)."""
+    learned = model.predict(params)
+    inits = {"heuristic": None, "learned": learned, "nearest": nearest(train, params)}
+    return inits, {"heuristic": False, "learned": learned is None, "nearest": False}
+
+
 def evaluate_sample(index: int, family_name: str, data_root: str, checkpoint: str) -> list[dict]:
     from planners.to.feasibility import feasibility_report, passes
     from planners.to.solver import plan
@@ -38,9 +46,7 @@ def evaluate_sample(index: int, family_name: str, data_root: str, checkpoint: st
     params = fam.sample(index)
     scenario = fam.scenario(params)
     train = load(family_name, Path(data_root)).part("train")
-    model = WarmStartModel.load(checkpoint)
-    learned = model.predict(params)
-    inits = {"heuristic": None, "learned": learned, "nearest": nearest(train, params)}
+    inits, fallback = initializations(WarmStartModel.load(checkpoint), train, params)
     try:
         plan(scenario)  # untimed: sets up IPOPT for this structure in this worker
     except PlanningError:
@@ -48,7 +54,7 @@ def evaluate_sample(index: int, family_name: str, data_root: str, checkpoint: st
     rows = []
     for name in INITS:
         guess = inits[name]
-        row = {"family": family_name, "index": index, "init": name, "fallback": name == "learned" and guess is None}
+        row = {"family": family_name, "index": index, "init": name, "fallback": fallback[name]}
         try:
             result = plan(scenario, initial_guess=guess)
             ok = passes(feasibility_report(result, 0.01))

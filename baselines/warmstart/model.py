@@ -3,8 +3,11 @@
 A compact parameterization: the family's decision vectors, standardized per entry, projected on
 their first `n_components` principal directions (PCA by SVD of the training set); an MLP maps
 the standardized parameters to those coefficients, and the full vector is rebuilt from them.
-Chosen by measurement against an MLP predicting all ~1600 entries directly (`wl-warmstart train`
-prints both validation losses): with ~50-100 samples per family the direct MLP overfits.
+Chosen by measurement (`wl-warmstart train` prints both validation losses): on the drive family
+(48 training, 6 validation samples) PCA-4/8/12/24/40 + MLP reached 0.21/0.17/0.22/0.22/0.35 and
+the direct MLP on all ~1600 entries 0.18 (standardized MSE; 0.39 at initialization). The loss
+that remains is mostly not the model's: IPOPT stops at acceptable points of a feasibility problem
+with small regularizing costs, so nearby parameters can have quite different solutions.
 
 The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis
 and metadata (family, parameter ranges, layout size, dataset size, validation loss, versions).
@@ -55,7 +58,7 @@ class WarmStartModel:
         cls,
         train: Dataset,
         val: Dataset,
-        n_components: int = 12,
+        n_components: int = 8,
         epochs: int = 3000,
         lr: float = 3e-3,
         hidden: int = 64,
@@ -92,7 +95,7 @@ class WarmStartModel:
             loss.backward()
             opt.step()
             if epoch % 100 == 0 or epoch == epochs - 1:
-                history["train_loss"].append((epoch, float(loss)))
+                history["train_loss"].append((epoch, loss.item()))
         history["val_loss"] = model.val_loss(val)
         history["pca_floor_val_loss"] = model.val_loss(val, pca_only=True)
         history["train_time_s"] = time.perf_counter() - t0

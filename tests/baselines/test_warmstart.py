@@ -1,0 +1,79 @@
+"""The learned warm-start: a tiny dataset of flat-drive TO solves trains, its initialization
+saves IPOPT iterations on a training sample, and bad output falls back to the heuristic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from baselines.warmstart.dataset import Dataset, generate, load  # noqa: E402
+from baselines.warmstart.evaluate import initializations, nearest  # noqa: E402
+from baselines.warmstart.families import FAMILIES, Family, family_of, split_of  # noqa: E402
+from baselines.warmstart.model import WarmStartModel  # noqa: E402
+from planners.to.solver import plan  # noqa: E402
+from wl_envs.scenarios import SCENARIOS  # noqa: E402
+
+
+# a narrow flat-drive family around the registered Drive (goal (2, 0, 0)): a handful of solves
+TINY = Family("drive_tiny", "Drive", ((1.8, 2.2), (-0.1, 0.1), (-0.1, 0.1)))
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    FAMILIES[TINY.name] = TINY
+    try:
+        root = tmp_path_factory.mktemp("warmstart")
+        assert generate(TINY.name, 8, root, workers=1) == 8  # samples 0..7: test, val, 6 train
+        assert generate(TINY.name, 8, root, workers=1) == 0  # resumable: nothing left to solve
+        data = load(TINY.name, root)
+        val = Dataset.concat(data.part("val"), data.part("test"))
+        model, history = WarmStartModel.fit(data.part("train"), val, n_components=3, epochs=1500)
+        yield root, data, model, history
+    finally:
+        FAMILIES.pop(TINY.name, None)
+
+
+def test_splits_and_families():
+    assert [split_of(i) for i in range(12)].count("test") == 2
+    assert family_of(SCENARIOS["TrotForward"]) is FAMILIES["trot"]
+    assert family_of(SCENARIOS["TrotCurve"]) is FAMILIES["trot"]
+    assert family_of(SCENARIOS["Drive"]) is FAMILIES["drive"]
+    assert family_of(SCENARIOS["Gap"]) is None
+
+
+def test_trains_below_its_initial_validation_loss(tiny):
+    _, data, _, history = tiny
+    assert len(data.part("train")) == 6
+    assert history["val_loss"] < history["val_loss_init"]
+    assert history["train_loss"][-1][1] < 0.1 * history["train_loss"][0][1]
+
+
+def test_learned_initialization_saves_iterations_on_a_training_sample(tiny):
+    _, data, model, _ = tiny
+    train = data.part("train")
+    i = int(np.argmax(train.iterations))  # the hardest training sample for the heuristic
+    scenario = TINY.scenario(train.params[i])
+    heuristic = plan(scenario)
+    learned = plan(scenario, initial_guess=model.predict(train.params[i]))
+    assert learned.stats["iterations"] < heuristic.stats["iterations"]
+
+
+def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
+    _, data, model, _ = tiny
+    path = model.save(tmp_path / "drive.pt")
+    again = WarmStartModel.load(path)
+    p = data.part("train").params[0]
+    assert np.allclose(again.predict(p), model.predict(p))
+    assert again.meta["family"] == TINY.name and again.meta["layout_size"] == data.w.shape[1]
+    assert model.predict(np.array([np.nan, 0.0, 0.0])) is None  # non-finite input
+    assert model.predict(np.array([3.0, 0.0, 0.0])) is None  # out of the family's range
+    with torch.no_grad():
+        for prm in again.net.parameters():
+            prm.fill_(float("nan"))
+    assert again.predict(p) is None  # non-finite output
+    inits, fallback = initializations(again, data.part("train"), p)
+    assert inits["learned"] is None and fallback["learned"] and not fallback["nearest"]  # heuristic, flagged
+    near = nearest(data.part("train"), data.part("train").params[1])
+    assert np.array_equal(near, data.part("train").w[1])
