@@ -15,7 +15,6 @@ from baselines.warmstart.model import WarmStartModel  # noqa: E402
 from planners.to.solver import plan  # noqa: E402
 from wl_envs.scenarios import SCENARIOS  # noqa: E402
 
-
 # a narrow flat-drive family around the registered Drive (goal (2, 0, 0)): a handful of solves
 TINY = Family("drive_tiny", "Drive", ((1.8, 2.2), (-0.1, 0.1), (-0.1, 0.1)))
 
