@@ -169,6 +169,25 @@ def traction(nlp) -> None:
         nlp.add("traction", ca.dot(f, roll) / nlp.f_max, -1.0, 1.0)
 
 
+def hip_torque(nlp) -> None:
+    """In contact: the HAA and HFE torques a massless leg needs to transmit its contact force --
+    the force's moment about each joint axis (base x through the HAA origin, base y through the
+    HFE origin) -- within `TOConfig.hip_torque_fraction` of the torque limit. Not in the thesis's
+    TO: without it the Gap's plan loads the hind hips to their limit while the front pair is over
+    the gap, and the base sinks there in MuJoCo."""
+    limit = nlp.config.hip_torque_fraction * nlp.robot.leg_torque_limit
+    for i, leg in enumerate(LEGS):
+        P, F = nlp.motion[i][0], nlp.force[i][0]
+        haa_B, hfe_B = nlp.robot.hip_joints_B(leg)
+        for j, node, fnode, time, frac in contact_nodes(nlp, i):
+            pos, eul = nlp.base_pose_at(time, nlp.time_window(i, j, frac, frac))
+            R = rotation_matrix(eul)
+            f = F[fnode]
+            tau_haa = ca.dot(R[:, 0], ca.cross(P[node] - (pos + R @ haa_B), f))
+            tau_hfe = ca.dot(R[:, 1], ca.cross(P[node] - (pos + R @ hfe_B), f))
+            nlp.add("hip_torque", ca.vertcat(tau_haa, tau_hfe) / limit, -1.0, 1.0)
+
+
 def swing_clearance(nlp) -> None:
     """Each swing's middle node above its lift-off and touch-down heights and the terrain."""
     c, h = nlp.config.swing_clearance, nlp.terrain.height_smooth
@@ -196,4 +215,5 @@ CONSTRAINTS = {
     "friction": friction,
     "traction": traction,
     "swing_clearance": swing_clearance,
+    "hip_torque": hip_torque,
 }

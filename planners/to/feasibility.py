@@ -18,6 +18,7 @@ friction           N         max(0, |f . t| - mu f . n, |f . l| - mu f . n)
 traction           N         max(0, |f . t| - tau_max / r)
 swing_force        N         |f| of wheels in the air
 kinematic_range    m         distance outside the box around the nominal contact point
+hip_torque         N m       max(0, |moment of f about the HAA / HFE axis| - fraction tau_max)
 start, goal        m, rad    base position / Euler-angle error at t = 0 and t = T
 =================  ========  =================================================================
 """
@@ -41,6 +42,7 @@ DEFAULT_TOLERANCES = {
     "traction": 2.0,
     "swing_force": 1e-9,
     "kinematic_range": 0.03,
+    "hip_torque": 8.0,  # N m over the planned bound (0.9 tau_max): still within the real limit
     "start_pos": 1e-3,
     "start_euler": 1e-3,
     "goal_pos": 1e-3,
@@ -61,7 +63,16 @@ def angular_acceleration(euler, rate, acc):
 
 
 def check(
-    sample: dict, terrain, robot, mass: float, inertia: np.ndarray, mu: float, start, goal, box
+    sample: dict,
+    terrain,
+    robot,
+    mass: float,
+    inertia: np.ndarray,
+    mu: float,
+    start,
+    goal,
+    box,
+    hip_torque_limit: float | None = None,
 ) -> dict[str, float]:
     """Largest violation of each family (see the module table) over the sampled times.
 
@@ -71,6 +82,7 @@ def check(
             contact (N, 4) bool.
         start, goal: ((x, y, z), (roll, pitch, yaw)) of the base at t = 0 and t = T.
         box: (low, high) corners of the kinematic box around the nominal contact point, base frame [m].
+        hip_torque_limit: the bound of the hip_torque family [N m] (None: not checked).
     """
     r, acc = sample["base_pos"], sample["base_acc"]
     eul, rate, eacc = sample["base_euler"], sample["base_euler_rate"], sample["base_euler_acc"]
@@ -115,6 +127,15 @@ def check(
     low, high = np.asarray(box[0]), np.asarray(box[1])
     out["kinematic_range"] = float(np.maximum(np.maximum(low - rel_B, rel_B - high), 0.0).max())
 
+    if hip_torque_limit is not None:
+        worst_tau = 0.0
+        for k, leg in enumerate(LEGS):
+            for axis, origin in zip((0, 1), robot.hip_joints_B(leg), strict=True):
+                joint = r + np.einsum("nij,j->ni", R, origin)
+                moment = np.einsum("ni,ni->n", R[:, :, axis], np.cross(p[:, k] - joint, f[:, k]))
+                worst_tau = max(worst_tau, worst(np.abs(moment) - hip_torque_limit, contact[:, k]))
+        out["hip_torque"] = worst_tau
+
     out["start_pos"] = float(np.linalg.norm(r[0] - start[0]))
     out["start_euler"] = float(np.abs(eul[0] - start[1]).max())
     out["goal_pos"] = float(np.linalg.norm(r[-1] - goal[0]))
@@ -139,6 +160,7 @@ def feasibility_report(result, dt: float = 0.01) -> dict[str, float]:
         scenario.start_pose(nlp.robot),
         scenario.goal_pose(nlp.robot),
         (nlp.config.box_low, nlp.config.box_high),
+        nlp.config.hip_torque_fraction * nlp.robot.leg_torque_limit if "hip_torque" in nlp.config.constraints else None,
     )
 
 

@@ -46,6 +46,7 @@ ALL_CONSTRAINTS = (
     "friction",
     "traction",
     "swing_clearance",
+    "hip_torque",
 )
 """Constraint families. Structural, hence always met: the initial and goal state (variable
 bounds), zero force in swing (the force spline has no swing polynomials) and the total duration
@@ -82,6 +83,9 @@ class TOConfig:
         force_zero_at_switch: contact forces start and end at zero in every contact phase that
             begins with a touch-down or ends with a lift-off (a continuous force; see below).
         constraints: the active constraint families (a subset of `ALL_CONSTRAINTS`).
+        hip_torque_fraction: the share of the leg torque limit the planned contact forces may
+            ask of the HAA and HFE joints (massless-leg estimate; the rest is left to the
+            controllers' feedback and the legs' own dynamics).
         costs: weights of the regularizing costs (see `planners.to.costs.COSTS`).
         mass, inertia: the planner's model; None takes the robot's total mass and base inertia.
         max_iter, max_cpu_time, tol: IPOPT limits.
@@ -94,6 +98,7 @@ class TOConfig:
     box_low: tuple[float, float, float] = (-0.15, -0.08, -0.05)
     box_high: tuple[float, float, float] = (0.15, 0.08, 0.15)
     swing_clearance: float = 0.05
+    hip_torque_fraction: float = 0.9
     max_switch_shift: float = 0.02
     switch_fraction: float = 0.3
     optimize_durations: bool = True

@@ -14,7 +14,7 @@ from wl_envs.errors import ConfigError, PlanningError
 from wl_envs.gaits import ContactSchedule
 from wl_envs.scenarios import make_scenario
 
-FAMILIES = ("terrain", "rolling", "unilateral", "friction", "traction", "swing_force", "kinematic_range")
+FAMILIES = ("terrain", "rolling", "unilateral", "friction", "traction", "swing_force", "kinematic_range", "hip_torque")
 
 
 @pytest.fixture(scope="module")
@@ -138,3 +138,44 @@ def test_gap_solves_and_no_wheel_rolls_into_it(params):
     traj, terrain = result.trajectory, result.nlp.terrain
     x = traj.wheel_pos[..., 0]
     assert not (traj.contact & (x > terrain.gap_start) & (x < terrain.gap_end)).any()
+
+
+def test_hip_torque_estimate_matches_the_joint_torques_of_the_contact_force(params):
+    """The TO's hip torques (moments of the contact force about the HAA / HFE axes) against
+    pinocchio's J_c^T f at the IK posture of the shipped Gap reference: the HAA axis is exact;
+    the HFE axis turns with the HAA angle (a few degrees here)."""
+    import gymnasium as gym
+    import pinocchio as pin
+
+    import wl_envs  # noqa: F401
+    from planners.ik import solve_ik
+    from wl_envs.robot.params import LEGS
+    from wl_envs.robot.pin_model import PinRobot
+    from wl_envs.rotations import euler_to_matrix, euler_to_quat
+
+    env = gym.make("wl_envs/Gap-v0").unwrapped
+    ref = env.reference
+    joints = solve_ik(ref, params, env.terrain)
+    robot = PinRobot.from_params(params)
+    worst = np.zeros(2)
+    for i in range(0, len(ref.t), 3):
+        q = pin.neutral(robot.model)
+        q[0:3] = ref.base_pos[i]
+        w, x, y, z = euler_to_quat(ref.base_euler[i])
+        q[3:7] = (x, y, z, w)
+        q[robot.q_joint] = joints.q[i]
+        robot.wheel_centres(q)
+        R = euler_to_matrix(ref.base_euler[i])
+        for k, leg in enumerate(LEGS):
+            if not ref.contact[i, k]:
+                continue
+            f = ref.wheel_force[i, k]
+            n = env.terrain.normal_smooth(ref.wheel_pos[i, k, 0], ref.wheel_pos[i, k, 1])
+            J = robot.contact_jacobian(q, k, n)
+            tau = J[:, robot.v_joint[4 * k : 4 * k + 2]].T @ f  # HAA, HFE
+            for axis, origin in enumerate(params.hip_joints_B(leg)):
+                joint = ref.base_pos[i] + R @ origin
+                moment = R[:, axis] @ np.cross(ref.wheel_pos[i, k] - joint, f)
+                worst[axis] = max(worst[axis], abs(abs(moment) - abs(tau[axis])))
+    assert worst[0] <= 1e-3 * params.leg_torque_limit
+    assert worst[1] <= 0.08 * params.leg_torque_limit  # measured 4.4 N m (HAA up to a few degrees)

@@ -156,6 +156,13 @@ class RobotParams:
         sx, _ = leg_signs(leg)
         return (0.0, sx * self.nominal_hfe, sx * self.nominal_kfe)
 
+    def hip_joints_B(self, leg: str) -> tuple[np.ndarray, np.ndarray]:
+        """Origins of the leg's HAA and HFE joints in the base frame at HAA = 0 [m] (the HAA axis
+        is the base's x, the HFE axis its y there)."""
+        sx, sy = leg_signs(leg)
+        haa = np.array([sx * self.hip_pos[0], sy * self.hip_pos[1], self.hip_pos[2]])
+        return haa, haa + np.array([sx * self.hfe_offset[0], sy * self.hfe_offset[1], self.hfe_offset[2]])
+
     def nominal_wheel_centre_B(self, leg: str) -> np.ndarray:
         """Wheel centre at the nominal posture in the base frame [m]. Shape (3,)."""
         sx, sy = leg_signs(leg)
