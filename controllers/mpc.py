@@ -80,9 +80,9 @@ class MpcConfig:
         mu: friction coefficient.  f_max: largest normal force [N].
         torque_limits: bound each leg's joint torques, ``|g_leg - J_c,leg^T f| <= torque_margin
             tau_max``, with the contact Jacobian at the IK's posture of the reference. Off by
-            default: measured, it raised the Gap's mean error from 0.026 to 0.035 m (the plan
-            itself needs 80 N m at the hind hips while the front pair is over the gap, and the
-            MPC's torque-feasible plan lets the base sink where the WBC's soft limits fight it).
+            default: measured, it raised the Gap's mean error from 0.015 to 0.025 m and its
+            largest from 0.06 to 0.12 m (the bounds hold at the reference's IK posture, not the
+            measured one, and leave the MPC less room than the WBC's soft torque limits).
         eps: OSQP's absolute and relative tolerance.  max_iter: OSQP's iteration cap.
         polish: OSQP's solution polishing (an exact solve on the detected active set).
     """

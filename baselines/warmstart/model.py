@@ -3,11 +3,14 @@
 A compact parameterization: the family's decision vectors, standardized per entry, projected on
 their first `n_components` principal directions (PCA by SVD of the training set); an MLP maps
 the standardized parameters to those coefficients, and the full vector is rebuilt from them.
-Chosen by measurement (`wl-warmstart train` prints both validation losses): on the drive family
-(48 training, 6 validation samples) PCA-4/8/12/24/40 + MLP reached 0.21/0.17/0.22/0.22/0.35 and
-the direct MLP on all ~1600 entries 0.18 (standardized MSE; 0.39 at initialization). The loss
-that remains is mostly not the model's: IPOPT stops at acceptable points of a feasibility problem
-with small regularizing costs, so nearby parameters can have quite different solutions.
+Chosen by measurement: on the shipped datasets (60 TO solves per family, 48 training and 6
+validation samples) the validation loss (standardized MSE) went 0.72 -> 0.48 for drive and
+0.86 -> 0.28 for trot with PCA-8 + MLP, against 0.47 and 0.25 for a direct MLP on all ~1600
+entries; on the metric that matters, IPOPT's median iterations over the 12 held-out solves, PCA-8
+gave 29.5 and the direct MLP 32 (heuristic 33), so PCA-8 is the default (`wl-warmstart train
+--components 0` trains the direct one). Much of the loss is not the model's: IPOPT stops at
+acceptable points of a feasibility problem with small regularizing costs, so nearby parameters
+can have quite different solutions.
 
 The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis
 and metadata (family, parameter ranges, layout size, dataset size, validation loss, versions).
