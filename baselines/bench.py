@@ -27,12 +27,12 @@ from __future__ import annotations
 
 import argparse
 import functools
+import io
 import json
 import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
 import traceback
 import zlib
@@ -48,6 +48,7 @@ import wl_envs
 from baselines.executor import execute
 from controllers.policy import rollout
 from wl_envs.errors import UnknownNameError
+from wl_envs.files import atomic_write
 
 KEY = ["scenario", "controller", "condition", "seed"]
 
@@ -226,18 +227,6 @@ def run_episode(task: Task, figure_dir: Path | None = None, video_dir: Path | No
     return row
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def run_task(task: Task, out: str, figures: bool, videos: bool) -> dict:
     """Run one task and write its row to ``out/episodes/<key>.json``; never raises."""
     out_dir = Path(out)
@@ -256,7 +245,7 @@ def run_task(task: Task, out: str, figures: bool, videos: bool) -> dict:
             "status": "failed",
             "error": f"{type(e).__name__}: {e} | {traceback.format_exc(limit=3).splitlines()[-3:]}",
         }
-    _atomic_write(out_dir / "episodes" / f"{task.key}.json", json.dumps(row, default=float) + "\n")
+    atomic_write(out_dir / "episodes" / f"{task.key}.json", json.dumps(row, default=float) + "\n")
     return row
 
 
@@ -273,16 +262,12 @@ def load_episodes(out: Path) -> pd.DataFrame:
 
 
 def write_episodes(df: pd.DataFrame, out: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=out, prefix=".episodes.csv.", suffix=".tmp")
-    os.close(fd)
+    """``episodes.csv`` (and ``episodes.parquet`` where pyarrow is installed), atomically."""
+    atomic_write(out / "episodes.csv", df.to_csv(index=False, float_format="%.6g"))
     try:
-        df.to_csv(tmp, index=False, float_format="%.6g")
-        os.replace(tmp, out / "episodes.csv")
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    try:
-        df.to_parquet(out / "episodes.parquet", index=False)
+        buffer = io.BytesIO()
+        df.to_parquet(buffer, index=False)
+        atomic_write(out / "episodes.parquet", buffer.getvalue())
     except ImportError:
         pass
 
@@ -370,7 +355,6 @@ def timing_table(df: pd.DataFrame) -> str:
 def run_metadata() -> dict:
     """Versions, CPU, date and git commit of this run."""
     import casadi
-    import daqp  # noqa: F401
     import gymnasium
     import mujoco
     import osqp
@@ -503,9 +487,9 @@ def main(argv: list[str] | None = None) -> int:
     df = load_episodes(out)
     write_episodes(df, out)
     table = tracking_table(df)
-    _atomic_write(out / "tracking_table.md", table)
-    _atomic_write(out / "timing_table.md", timing_table(df))
-    _atomic_write(out / "run.json", json.dumps(run_metadata(), indent=2) + "\n")
+    atomic_write(out / "tracking_table.md", table)
+    atomic_write(out / "timing_table.md", timing_table(df))
+    atomic_write(out / "run.json", json.dumps(run_metadata(), indent=2) + "\n")
     print(table)
     return 1 if failed else 0
 

@@ -15,12 +15,6 @@ from wl_envs.robot.params import LEGS
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 
 
-def _resample(t_src, values, t_dst):
-    flat = values.reshape(len(t_src), -1)
-    out = np.stack([np.interp(t_dst, t_src, flat[:, k]) for k in range(flat.shape[1])], axis=-1)
-    return out.reshape(len(t_dst), *values.shape[1:])
-
-
 def plot_episode(env, path: str | Path, title: str = "") -> Path:
     """A 3x3 figure of the episode just run in `env` (a `WheeledLeggedEnv` with
     ``log_contact_forces=True`` for the force panels): base x, y, z and roll, pitch, yaw, desired

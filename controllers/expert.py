@@ -59,9 +59,9 @@ class ExpertPolicy(WbcPolicy):
         force[~np.asarray(ref.contact, bool)] = 0.0
         R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
         com = q[0:3] + R @ mpc.com_B
-        centres = self.reference.wheel_centre[self.reference.index(t)]
-        points = centres - mpc.wheel_radius * self.reference.normal[self.reference.index(t)]
-        moment = sum(np.cross(points[i] - com, force[i]) for i in range(4))
+        i = self.reference.index(t)
+        points = self.reference.wheel_centre[i] - mpc.wheel_radius * self.reference.normal[i]
+        moment = np.cross(points - com, force).sum(axis=0)  # one call: np.cross costs ~50 us each
         I_W = R @ mpc.inertia_B @ R.T
         return WbcTarget(
             base_pos=xs[0:3],

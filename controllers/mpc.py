@@ -171,13 +171,6 @@ def state_difference(x: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
     return d
 
 
-def _euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
-    """E with omega_W = E(Theta) Theta' (see `wl_envs.rotations.euler_rate_to_angular_velocity`)."""
-    _, p, y = euler
-    cp, sp, cy, sy = np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([[cy * cp, -sy, 0.0], [sy * cp, cy, 0.0], [-sp, 0.0, 1.0]])
-
-
 def _leg_torque_maps(robot: PinRobot, reference: ControlReference) -> tuple[np.ndarray, np.ndarray]:
     """Per reference sample: the map from each leg's contact force [N] to its four joint torques,
     ``-J_c,leg^T`` (the contact-point Jacobian, spin included, at the IK's posture), Shape
@@ -187,7 +180,6 @@ def _leg_torque_maps(robot: PinRobot, reference: ControlReference) -> tuple[np.n
     maps = np.zeros((n, 4, 4, 3))
     offsets = np.zeros((n, 4, 4))
     q = pin.neutral(model)
-    up = np.array([0.0, 0.0, 1.0])
     for k in range(n):
         q[0:3] = reference.base_pos[k]
         w, x, y, z = pin.Quaternion(reference.base_R[k]).coeffs()[[3, 0, 1, 2]]
@@ -197,7 +189,7 @@ def _leg_torque_maps(robot: PinRobot, reference: ControlReference) -> tuple[np.n
         g = pin.computeGeneralizedGravity(model, data, q)
         for leg in range(4):
             cols = robot.v_joint[4 * leg : 4 * leg + 4]
-            J = robot.contact_jacobian(q, leg, reference.normal[k, leg] if reference.normal is not None else up)
+            J = robot.contact_jacobian(q, leg, reference.normal[k, leg])
             maps[k, leg] = -J[:, cols].T
             offsets[k, leg] = g[cols]
     return maps, offsets
@@ -241,10 +233,6 @@ def _srb_step_linearization(mass: float, inertia_B: np.ndarray, com_B: np.ndarra
     k4 = rhs(x + h * k3)
     F = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function("srb_step", [x, u, r], [F, ca.jacobian(F, x), ca.jacobian(F, u)])
-
-
-def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 class FeedbackMpc:

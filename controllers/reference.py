@@ -9,7 +9,7 @@ as the env's observation does).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -124,21 +124,7 @@ class ControlReference:
         return min(max(round(time_s / self.dt), 0), self.n - 1)
 
     def target(self, k: int) -> WbcTarget:
-        """The WBC target at grid index `k` (clipped to the grid); arrays are views."""
+        """The WBC target at grid index `k` (clipped to the grid); arrays are views. Every
+        `WbcTarget` field is the row k of the attribute of the same name."""
         k = min(max(int(k), 0), self.n - 1)
-        return WbcTarget(
-            base_pos=self.base_pos[k],
-            base_vel=self.base_vel[k],
-            base_acc=self.base_acc[k],
-            base_R=self.base_R[k],
-            base_omega=self.base_omega[k],
-            base_alpha=self.base_alpha[k],
-            wheel_centre=self.wheel_centre[k],
-            wheel_centre_vel=self.wheel_centre_vel[k],
-            wheel_centre_acc=self.wheel_centre_acc[k],
-            wheel_force=self.wheel_force[k],
-            contact=self.contact[k],
-            joint_pos=self.joint_pos[k],
-            joint_vel=self.joint_vel[k],
-            joint_acc=self.joint_acc[k],
-        )
+        return WbcTarget(**{f.name: getattr(self, f.name)[k] for f in fields(WbcTarget)})

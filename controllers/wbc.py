@@ -194,7 +194,8 @@ class WholeBodyController:
             np.isin(np.arange(16), WHEEL_JOINT_SLOTS), params.wheel_torque_limit, params.leg_torque_limit
         )
         self._zero_v = np.zeros(m.nv)
-        self._eye_f = np.eye(12)
+        self._acc_idx = np.arange(22)
+        self._force_idx = np.arange(22, NX)
         self.reset()
 
     def reset(self) -> None:
@@ -247,7 +248,7 @@ class WholeBodyController:
         heights = self.terrain.height(centres[:, 0], centres[:, 1])
         r = self.params.wheel_radius
         clearance = (centres[:, 2] - heights) * normals[:, 2] - r
-        descending = target.wheel_centre_vel @ np.array([0.0, 0.0, 1.0]) < 0
+        descending = np.asarray(target.wheel_centre_vel)[:, 2] < 0
         contact = effective_contact(
             np.asarray(target.contact, bool), clearance, descending, cfg.late_touchdown_m, cfg.early_touchdown_m
         )
@@ -286,10 +287,8 @@ class WholeBodyController:
         )
         H[self.v_wheel, self.v_wheel] += cfg.w_wheel
         g[self.v_wheel] -= cfg.w_wheel * a_spin
-        idx = np.arange(22)
-        H[idx, idx] += cfg.w_reg
-        fi = np.arange(22, NX)
-        H[fi, fi] += cfg.w_force
+        H[self._acc_idx, self._acc_idx] += cfg.w_reg
+        H[self._force_idx, self._force_idx] += cfg.w_force
         g[22:] -= cfg.w_force * np.asarray(target.wheel_force, float).reshape(12)
 
         # constraints

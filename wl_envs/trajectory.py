@@ -29,13 +29,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from wl_envs.errors import TrajectoryFormatError
+from wl_envs.files import atomic_savez, atomic_write
 
 FORMAT_VERSION = 1
 SAMPLE_RATE_HZ = 50.0
@@ -152,13 +152,8 @@ class Trajectory:
         """Write ``<stem>.npz`` and ``<stem>.json`` atomically; returns the .npz path."""
         self.validate()
         npz = Path(path).with_suffix(".npz")
-        npz.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {key: np.asarray(getattr(self, key)) for key in ARRAY_SHAPES}
-        fd, tmp = tempfile.mkstemp(dir=npz.parent, suffix=".npz.tmp")
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, npz)
-        _atomic_write_text(npz.with_suffix(".json"), json.dumps(_jsonable(self.meta), indent=2) + "\n")
+        atomic_savez(npz, **{key: np.asarray(getattr(self, key)) for key in ARRAY_SHAPES})
+        atomic_write(npz.with_suffix(".json"), json.dumps(_jsonable(self.meta), indent=2) + "\n")
         return npz
 
     @classmethod
@@ -198,10 +193,3 @@ def _jsonable(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix + ".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)

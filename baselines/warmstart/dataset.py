@@ -9,8 +9,6 @@ One sample per file, ``DIR/<family>/<index>.npz`` (written atomically; a rerun s
 from __future__ import annotations
 
 import functools
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,19 +17,8 @@ import numpy as np
 from baselines.executor import execute
 from baselines.warmstart.families import Family, family, split_of
 from wl_envs.errors import PlanningError
+from wl_envs.files import atomic_savez
 from wl_envs.trajectory import ARRAY_SHAPES
-
-
-def _save_atomic(path: Path, **arrays) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def solve_sample(index: int, family_name: str, out: str) -> dict:
@@ -48,7 +35,7 @@ def solve_sample(index: int, family_name: str, out: str) -> dict:
         arrays = {f"traj_{k}": getattr(traj, k) for k in ARRAY_SHAPES}
     except PlanningError as e:
         w, stats, arrays = e.last_iterate, e.stats, {}
-    _save_atomic(
+    atomic_savez(
         Path(out) / family_name / f"{index}.npz",
         params=params,
         w=np.asarray(w, float),

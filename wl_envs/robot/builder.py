@@ -21,6 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from wl_envs.files import atomic_write
 from wl_envs.robot.params import LEGS, RobotParams, disc_inertia, leg_signs, rod_inertia
 
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 2
@@ -215,8 +216,5 @@ def robot_mjcf_path(params: RobotParams, cache_dir: str | os.PathLike | None = N
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"robot_{digest}.xml"
     if not path.exists():
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".xml.tmp")
-        with os.fdopen(fd, "w") as f:
-            f.write(xml)
-        os.replace(tmp, path)
+        atomic_write(path, xml)
     return path
