@@ -96,6 +96,23 @@ def _plot_predictions(policy: ExpertPolicy, env: WheeledLeggedEnv, path: Path) -
     plt.close(fig)
 
 
+def _linearization_cost(n_knots: int = 20, calls: int = 100) -> dict:
+    """The MPC's mapped RK4 linearization per update [ms]: casadi's VM vs the compiled C."""
+    from controllers.codegen import compiled
+    from controllers.mpc import _srb_step_linearization
+
+    mapped = _srb_step_linearization(48.8, np.diag([1.9, 4.0, 3.8]), np.array([0.0, 0.0, -0.07]), 0.05).map(n_knots)
+    args = [np.random.default_rng(0).random((12, n_knots)) for _ in range(3)]
+    out = {}
+    for label, fn in (("casadi_vm_ms", mapped), ("compiled_ms", compiled(mapped))):
+        fn(*args)
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn(*args)
+        out[label] = (time.perf_counter() - t0) / calls * 1e3
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("results"))
@@ -125,7 +142,14 @@ def main(argv=None) -> int:
         )
     table = "\n".join(lines) + "\n"
     print(table)
+    linearization = _linearization_cost()
+    table += (
+        f"\nLinearization of the 20 RK4 steps per update: {linearization['casadi_vm_ms']:.2f} ms in casadi's VM, "
+        f"{linearization['compiled_ms']:.2f} ms compiled.\n"
+    )
+    print(table.splitlines()[-1])
     results = {
+        "linearization": linearization,
         "rows": rows,
         "cpu": platform.processor() or platform.machine(),
         "affinity": pinned,

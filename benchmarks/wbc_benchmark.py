@@ -114,6 +114,25 @@ def _solver_comparison(problems: list) -> dict:
     return out
 
 
+def _standing_and_driving() -> dict:
+    """The issue's physical checks, as figures: 10 s standing (base drift after 0.5 s, total
+    normal force against m g) and the Drive reference (mean base error)."""
+    from controllers.policy import rollout
+
+    env = WheeledLeggedEnv("Drive", goal_xy=(0.0, 0.0), duration=10.0, log_contact_forces=True)
+    rollout(env, WbcOnlyPolicy(env))
+    log = env.rollout_log()
+    k = round(0.5 / env.control_dt)
+    mg = env.robot.total_mass * 9.81
+    drive = WheeledLeggedEnv("Drive")
+    rollout(drive, WbcOnlyPolicy(drive))
+    return {
+        "stand_10s_drift_m": float(np.linalg.norm(log.base_pos[k:] - log.base_pos[k], axis=1).max()),
+        "stand_normal_force_rel_error": float(np.abs(log.wheel_force[k:, :, 2].sum(axis=1) / mg - 1).max()),
+        "drive_2m_mean_error_m": drive.tracking_errors().position_m,
+    }
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("results"))
@@ -130,7 +149,9 @@ def main(argv=None) -> int:
         closed_loop[s] = e
 
     ticks = np.array([e["tick_ms_median"] for e in episodes])
+    physics = _standing_and_driving()
     results = {
+        "physics_checks": physics,
         "episodes": episodes,
         "qp_solvers_on_recorded_qps": comparison,
         "closed_loop_trotforward_per_solver": closed_loop,
@@ -169,6 +190,12 @@ def main(argv=None) -> int:
             f"| {s} | {c['median_ms']:.3f} | {c['p99_ms']:.3f} | {c['max_deviation_from_daqp']:.2e} | {c['failed']} "
             f"| {cl['tracking_error_m']:.4f}, {'yes' if cl['fell'] else 'no'} |"
         )
+    lines += [
+        "",
+        f"Standing 10 s: base drift {1e3 * physics['stand_10s_drift_m']:.4f} mm, total normal force within "
+        f"{100 * physics['stand_normal_force_rel_error']:.4f} % of m g; Drive (2 m): mean base error "
+        f"{1e3 * physics['drive_2m_mean_error_m']:.2f} mm.",
+    ]
     table = "\n".join(lines) + "\n"
     print(table)
     args.out.mkdir(parents=True, exist_ok=True)
