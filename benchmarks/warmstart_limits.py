@@ -1,7 +1,9 @@
-"""How much any primal warm start can save IPOPT on this TO: iterations from the heuristic
-initialization, from the solution itself, from the solution perturbed by 2 % (multiplicative
-Gaussian), and from the exact primal *and* dual solution (IPOPT's warm-start mode), on held-out
-members of the warm-start families. The bound behind `results/warmstart_eval.csv`.
+"""How good a warm start must be for IPOPT on this TO: iterations from the heuristic
+initialization; from the solution itself, primal only (IPOPT re-centres it) and with its
+multipliers (IPOPT's primal-dual warm start, `planners.to.solver.WARM_START_OPTIONS`); and from
+the solution and multipliers of a neighbouring problem whose goal is shifted by delta in x, y
+(m) and yaw (rad) -- a stand-in for a learned guess of that accuracy. On held-out members of the
+warm-start families. The bound behind `results/warmstart_eval.csv`.
 
 Writes ``results/warmstart_limits.json``. Run: ``python benchmarks/warmstart_limits.py``.
 """
@@ -13,24 +15,12 @@ import json
 import time
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from baselines.warmstart.families import family
-from planners.to.solver import _solver, plan
+from planners.to.solver import plan
 
-WARM = {
-    "ipopt.warm_start_init_point": "yes",
-    "ipopt.mu_init": 1e-5,
-    "ipopt.warm_start_bound_push": 1e-9,
-    "ipopt.warm_start_mult_bound_push": 1e-9,
-    "ipopt.warm_start_slack_bound_push": 1e-9,
-}
-
-
-def _iterations(solver: ca.Function, nlp, x0, **duals) -> int:
-    solver(x0=np.clip(x0, nlp.lbw, nlp.ubw), lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg, **duals)
-    return int(solver.stats()["iter_count"])
+DELTAS = (0.01, 0.05, 0.15)
 
 
 def main(argv=None) -> int:
@@ -39,40 +29,30 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     rows = []
     for name in ("drive", "trot"):
+        fam = family(name)
         for index in (0, 10):  # test-split members
-            fam = family(name)
-            result = plan(fam.scenario(fam.sample(index)))
-            nlp, w = result.nlp, result.w
-            options = {
-                "ipopt.print_level": 0,
-                "print_time": False,
-                "ipopt.tol": 1e-6,
-                "ipopt.constr_viol_tol": 1e-6,
-                "ipopt.acceptable_tol": 1e-2,
-                "ipopt.acceptable_constr_viol_tol": 1e-6,
-                "ipopt.acceptable_iter": 5,
-                "ipopt.mu_strategy": "adaptive",
-                "ipopt.max_iter": 500,
-            }
-            cold = _solver(nlp, options)
-            sol = cold(x0=w, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
-            rng = np.random.default_rng(index)
-            perturbed = w * (1 + 0.02 * rng.standard_normal(w.shape))
-            warm = _solver(nlp, {**options, **WARM})
+            params = fam.sample(index)
+            scenario = fam.scenario(params)
+            result = plan(scenario)
             row = {
                 "family": name,
                 "index": index,
                 "heuristic": result.stats["iterations"],
-                "from_solution": _iterations(cold, nlp, w),
-                "from_solution_2pct": _iterations(cold, nlp, perturbed),
-                "from_primal_dual": _iterations(
-                    warm, nlp, np.asarray(sol["x"]).ravel(), lam_g0=sol["lam_g"], lam_x0=sol["lam_x"]
-                ),
-                "from_primal_dual_2pct": _iterations(warm, nlp, perturbed, lam_g0=sol["lam_g"], lam_x0=sol["lam_x"]),
+                "from_solution_primal": plan(scenario, initial_guess=result.w).stats["iterations"],
+                "from_solution_primal_dual": plan(
+                    scenario, initial_guess=result.w, multipliers=(result.lam_g, result.lam_x)
+                ).stats["iterations"],
             }
+            for delta in DELTAS:
+                near = plan(fam.scenario(params + delta))
+                warm = plan(scenario, initial_guess=near.w, multipliers=(near.lam_g, near.lam_x))
+                row[f"from_neighbour_{delta:g}_primal_dual"] = warm.stats["iterations"]
             print(row, flush=True)
             rows.append(row)
-    out = {"rows": rows, "date": time.strftime("%Y-%m-%d")}
+    out = {"deltas": DELTAS, "rows": rows, "date": time.strftime("%Y-%m-%d")}
+    summary = {k: float(np.median([r[k] for r in rows])) for k in rows[0] if k not in ("family", "index")}
+    out["median"] = summary
+    print("median:", summary)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "warmstart_limits.json").write_text(json.dumps(out, indent=2) + "\n")
     return 0

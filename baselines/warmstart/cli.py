@@ -45,7 +45,11 @@ def main(argv=None) -> int:
     t.add_argument("--out", type=Path, default=None, help="checkpoint path or folder (default: the shipped ones)")
     t.add_argument("--components", type=int, default=8, help="PCA components (0: a direct MLP)")
     t.add_argument("--epochs", type=int, default=3000)
-    e = sub.add_parser("eval", parents=[common], help="heuristic vs learned vs nearest neighbour on the test split")
+    e = sub.add_parser(
+        "eval",
+        parents=[common],
+        help="heuristic vs learned vs nearest neighbour (and the learned primal guess alone) on the test split",
+    )
     e.add_argument("--checkpoint", type=Path, default=None, help="checkpoint file or folder (default: shipped)")
     e.add_argument("--out", type=Path, default=Path("results"), help="where warmstart_eval.csv goes")
     args = parser.parse_args(argv)

@@ -2,6 +2,7 @@
 
 One sample per file, ``DIR/<family>/<index>.npz`` (written atomically; a rerun skips what exists):
 ``params`` (3,), ``w`` (the solution's decision vector, or IPOPT's last iterate when it failed),
+``lam_g`` and ``lam_x`` (its constraint and bound multipliers; empty when it failed),
 ``success``, ``iterations``, ``solve_time_s``, ``status``, and the solution's Trajectory arrays
 (``traj_*``). Splits follow the sample index (`families.split_of`).
 """
@@ -9,7 +10,7 @@ One sample per file, ``DIR/<family>/<index>.npz`` (written atomically; a rerun s
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +34,9 @@ def solve_sample(index: int, family_name: str, out: str) -> dict:
         result = plan(scenario)
         w, stats, traj = result.w, result.stats, result.trajectory
         arrays = {f"traj_{k}": getattr(traj, k) for k in ARRAY_SHAPES}
+        arrays.update(lam_g=result.lam_g, lam_x=result.lam_x)
     except PlanningError as e:
-        w, stats, arrays = e.last_iterate, e.stats, {}
+        w, stats, arrays = e.last_iterate, e.stats, {"lam_g": np.zeros(0), "lam_x": np.zeros(0)}
     atomic_savez(
         Path(out) / family_name / f"{index}.npz",
         params=params,
@@ -62,57 +64,58 @@ def generate(family_name: str, n: int, out: Path, backend: str = "process", work
 class Dataset:
     """Arrays of the stored samples of one family (successful solves only).
 
-    Attributes: index (n,), params (n, 3), w (n, nw), iterations (n,), solve_time_s (n,),
-    split (n,) of "train" / "val" / "test".
+    Attributes: index (n,), params (n, 3), w (n, nw), lam_g (n, ng), lam_x (n, nw),
+    iterations (n,), solve_time_s (n,), split (n,) of "train" / "val" / "test".
     """
 
     family: str
     index: np.ndarray
     params: np.ndarray
     w: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
     iterations: np.ndarray
     solve_time_s: np.ndarray
     split: np.ndarray
 
+    def _arrays(self) -> list[str]:
+        return [f.name for f in fields(self) if f.name != "family"]
+
     def part(self, name: str) -> Dataset:
         m = self.split == name
-        return Dataset(
-            self.family, self.index[m], self.params[m], self.w[m], self.iterations[m], self.solve_time_s[m],
-            self.split[m],
-        )  # fmt: skip
+        return Dataset(self.family, *(getattr(self, k)[m] for k in self._arrays()))
 
     def __len__(self) -> int:
         return len(self.index)
 
     @staticmethod
     def concat(*parts: Dataset) -> Dataset:
-        return Dataset(
-            parts[0].family,
-            *(np.concatenate([getattr(p, k) for p in parts]) for k in ("index", "params", "w", "iterations")),
-            np.concatenate([p.solve_time_s for p in parts]),
-            np.concatenate([p.split for p in parts]),
-        )
+        keys = parts[0]._arrays()
+        return Dataset(parts[0].family, *(np.concatenate([getattr(p, k) for p in parts]) for k in keys))
 
 
 def load(family_name: str, root: Path) -> Dataset:
+    """The successful samples stored under ``root/<family>/`` (an empty Dataset when none)."""
     files = sorted((Path(root) / family_name).glob("*.npz"), key=lambda p: int(p.stem))
     rows = []
     for p in files:
         with np.load(p) as z:
             if bool(z["success"]):
-                rows.append((int(p.stem), z["params"], z["w"], int(z["iterations"]), float(z["solve_time_s"])))
+                rows.append(
+                    (int(p.stem), z["params"], z["w"], z["lam_g"], z["lam_x"], int(z["iterations"]),
+                     float(z["solve_time_s"]))
+                )  # fmt: skip
     if not rows:
         empty = np.zeros(0)
-        return Dataset(
-            family_name, empty.astype(int), np.zeros((0, 3)), np.zeros((0, 0)), empty, empty, empty.astype(str)
-        )
+        return Dataset(family_name, empty.astype(int), np.zeros((0, 3)), *(np.zeros((0, 0)),) * 3, empty, empty,
+                       empty.astype(str))  # fmt: skip
     index = np.array([r[0] for r in rows])
+    columns = [np.stack([r[k] for r in rows]) for k in range(1, 5)]
     return Dataset(
         family_name,
         index,
-        np.stack([r[1] for r in rows]),
-        np.stack([r[2] for r in rows]),
-        np.array([r[3] for r in rows]),
-        np.array([r[4] for r in rows]),
+        *columns,
+        np.array([r[5] for r in rows]),
+        np.array([r[6] for r in rows]),
         np.array([split_of(i) for i in index]),
     )

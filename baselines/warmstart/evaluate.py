@@ -1,7 +1,11 @@
-"""Held-out evaluation: IPOPT from the heuristic initialization vs the learned one vs the
-nearest training sample (in standardized parameters), each result re-checked on the fine grid.
+"""Held-out evaluation: IPOPT from the heuristic initialization vs the learned guess (the
+network's decision vector with multipliers from the model's memory, `WarmStartModel`) vs the
+nearest training sample's solution and multipliers (in standardized parameters; the
+"memory of motion" baseline), and the learned decision vector alone; each result re-checked on
+the fine grid. The primal-dual guesses start IPOPT in its warm-start mode
+(`planners.to.solver.WARM_START_OPTIONS`).
 
-Each test sample is one task (`baselines.executor`); its three solves run in the same worker,
+Each test sample is one task (`baselines.executor`); its solves run in the same worker,
 after one untimed solve that sets up IPOPT for the family's NLP, so that no initialization pays
 the setup.
 """
@@ -19,22 +23,30 @@ from baselines.warmstart.dataset import Dataset, load
 from baselines.warmstart.families import family
 from baselines.warmstart.model import WarmStartModel
 
-INITS = ("heuristic", "learned", "nearest")
+INITS = ("heuristic", "learned", "nearest", "learned_primal")
 
 
-def nearest(train: Dataset, params: np.ndarray) -> np.ndarray:
-    """The decision vector of the training sample nearest to `params` (standardized distance)."""
+def nearest(train: Dataset, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(w, lam_g, lam_x) of the training sample nearest to `params` (standardized distance)."""
     scale = train.params.std(0) + 1e-9
     d = np.linalg.norm((train.params - params) / scale, axis=1)
-    return train.w[int(np.argmin(d))]
+    i = int(np.argmin(d))
+    return train.w[i], train.lam_g[i], train.lam_x[i]
 
 
 def initializations(model: WarmStartModel, train: Dataset, params: np.ndarray) -> tuple[dict, dict]:
-    """The three initial guesses for `params` (None: the heuristic) and whether each fell back to
-    the heuristic (the learned one does on non-finite or out-of-range output)."""
-    learned = model.predict(params)
-    inits = {"heuristic": None, "learned": learned, "nearest": nearest(train, params)}
-    return inits, {"heuristic": False, "learned": learned is None, "nearest": False}
+    """The initial guesses for `params`, each None (the heuristic) or (w, lam_g, lam_x) (lam None:
+    a primal guess only), and whether each fell back to the heuristic (the learned ones do on
+    non-finite or out-of-range output). `learned_primal` is the learned decision vector without
+    its multipliers: what the multipliers add."""
+    learned = model.predict_warm_start(params)
+    inits = {
+        "heuristic": None,
+        "learned": learned,
+        "nearest": nearest(train, params),
+        "learned_primal": None if learned is None else (learned[0], None, None),
+    }
+    return inits, {name: name.startswith("learned") and learned is None for name in inits}
 
 
 def evaluate_sample(index: int, family_name: str, data_root: str, checkpoint: str) -> list[dict]:
@@ -55,8 +67,9 @@ def evaluate_sample(index: int, family_name: str, data_root: str, checkpoint: st
     for name in INITS:
         guess = inits[name]
         row = {"family": family_name, "index": index, "init": name, "fallback": fallback[name]}
+        w, lam_g, lam_x = guess if guess is not None else (None, None, None)
         try:
-            result = plan(scenario, initial_guess=guess)
+            result = plan(scenario, initial_guess=w, multipliers=None if lam_g is None else (lam_g, lam_x))
             ok = passes(feasibility_report(result, 0.01))
             row.update(success=ok, solver_success=True, iterations=result.stats["iterations"],
                        time_s=result.stats["solve_time_s"])  # fmt: skip

@@ -1,21 +1,30 @@
-"""The warm-start model: scenario parameters -> TO decision vector.
+"""The warm-start model: scenario parameters -> TO decision vector and multipliers.
 
-A compact parameterization: the family's decision vectors, standardized per entry, projected on
-their first `n_components` principal directions (PCA by SVD of the training set); an MLP maps
-the standardized parameters to those coefficients, and the full vector is rebuilt from them.
-Chosen by measurement: on the shipped datasets (60 TO solves per family, 48 training and 6
-validation samples) the validation loss (standardized MSE) went 0.72 -> 0.48 for drive and
-0.86 -> 0.28 for trot with PCA-8 + MLP, against 0.47 and 0.25 for a direct MLP on all ~1600
-entries; on the metric that matters, IPOPT's median iterations over the 12 held-out solves, PCA-8
-gave 29.5 and the direct MLP 32 (heuristic 33), so PCA-8 is the default (`wl-warmstart train
---components 0` trains the direct one). Much of the loss is not the model's: IPOPT stops at
-acceptable points of a feasibility problem with small regularizing costs, so nearby parameters
-can have quite different solutions.
+The decision vector: the family's solutions, standardized per entry, projected on their first
+`n_components` principal directions (PCA by SVD of the training set); an MLP maps the
+standardized parameters to those coefficients, and the full vector is rebuilt from them.
 
-The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis
-and metadata (family, parameter ranges, layout size, dataset size, validation loss, versions).
-`WarmStartModel.predict` returns None for non-finite output or parameters outside the family's
-ranges (out of distribution): callers fall back to the heuristic initialization, flagged.
+The multipliers (IPOPT's primal-dual warm start needs them: from a primal guess alone IPOPT
+re-centres and gains little, `benchmarks/warmstart_limits.py`): interpolated between the
+`K_MULTIPLIERS` training samples nearest in standardized parameters, inverse-distance weighted,
+from a memory of the training set's multipliers kept in the checkpoint. Chosen by measurement on
+the validation split (10 members per family, median IPOPT iterations; heuristic 31 drive / 29.5
+trot): the network's decision vector with these multipliers 9 / 10.5; with the multipliers from
+the network too (a second PCA-8 head) 11.5 / 13 -- the multipliers' sparse active-set pattern is
+blurred by PCA (its reconstruction floor on validation was worse than the mean's); the nearest
+sample's own decision vector and multipliers 13.5; the network's decision vector alone 22.5.
+
+For the decision vector, PCA-8 + an MLP of 128 units (on 80 training samples per family):
+validation loss (standardized MSE) 0.15 drive / 0.11 trot, PCA floor 0.05 / 0.08; 16 or 32
+components did no better (0.15-0.19 on drive), nor 64 units (0.16). A direct MLP on every entry
+(`wl-warmstart train --components 0`) reaches 0.12 / 0.11; PCA-8 is kept for a checkpoint a
+tenth the size, its iterations were not measured apart in this round.
+
+The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis,
+the multiplier memory (float32) and metadata (family, parameter ranges, layout size, dataset
+size, validation loss, versions). `WarmStartModel.predict` returns None for non-finite output
+or parameters outside the family's ranges (out of distribution): callers fall back to the
+heuristic initialization, flagged.
 """
 
 from __future__ import annotations
@@ -30,6 +39,8 @@ from torch import nn
 
 from baselines.warmstart.dataset import Dataset
 from baselines.warmstart.families import family
+
+K_MULTIPLIERS = 3  # training samples whose multipliers are interpolated
 
 
 class _Mlp(nn.Module):
@@ -64,7 +75,7 @@ class WarmStartModel:
         n_components: int = 8,
         epochs: int = 3000,
         lr: float = 3e-3,
-        hidden: int = 64,
+        hidden: int = 128,
         weight_decay: float = 1e-4,
         seed: int = 0,
     ) -> tuple[WarmStartModel, dict]:
@@ -85,6 +96,9 @@ class WarmStartModel:
         C = Z @ basis.T
         c_std = C.std(0) + 1e-9
         stats = {"p_mean": p_mean, "p_std": p_std, "w_mean": w_mean, "w_std": w_std, "basis": basis, "c_std": c_std}
+        # the multiplier memory: the training samples' parameters and multipliers [lam_g, lam_x]
+        stats["memory_params"] = P.copy()
+        stats["memory_lam"] = np.concatenate([train.lam_g, train.lam_x], axis=1).astype(np.float32)
         net = _Mlp(P.shape[1], k, hidden)
         model = cls(train.family, stats, net, {})
         x = torch.tensor((P - p_mean) / p_std, dtype=torch.float32)
@@ -110,6 +124,7 @@ class WarmStartModel:
             "n_components": k,
             "hidden": hidden,
             "layout_size": int(W.shape[1]),
+            "n_constraints": int(train.lam_g.shape[1]),
             "val_loss": history["val_loss"],
             "val_loss_init": history["val_loss_init"],
             "torch": torch.__version__,
@@ -139,6 +154,24 @@ class WarmStartModel:
             return None
         w = self.predict_batch(params)[0]
         return w if np.all(np.isfinite(w)) else None
+
+    def multipliers(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lam_g, lam_x) for `params`: the memory's `K_MULTIPLIERS` nearest training samples
+        (standardized parameters), inverse-distance weighted."""
+        s = self.stats
+        d = np.linalg.norm((s["memory_params"] - np.asarray(params, float)) / s["p_std"], axis=1)
+        near = np.argsort(d)[:K_MULTIPLIERS]
+        weight = 1.0 / (d[near] + 1e-9)
+        lam = (weight / weight.sum()) @ s["memory_lam"][near].astype(float)
+        ng = lam.size - s["w_mean"].size
+        return lam[:ng], lam[ng:]
+
+    def predict_warm_start(self, params: np.ndarray, margin: float = 0.1):
+        """(w, lam_g, lam_x) for `params`: the network's decision vector and the memory's
+        multipliers, for IPOPT's primal-dual warm start (`plan(..., multipliers=)`); None as in
+        `predict`."""
+        w = self.predict(params, margin)
+        return None if w is None else (w, *self.multipliers(params))
 
     def val_loss(self, val: Dataset, pca_only: bool = False) -> float:
         """Mean squared error of the standardized decision vector on `val` (with `pca_only`: of

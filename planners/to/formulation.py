@@ -105,7 +105,14 @@ class TOConfig:
     force_zero_at_switch: bool = True
     constraints: tuple[str, ...] = ALL_CONSTRAINTS
     costs: dict = field(
-        default_factory=lambda: {"base_acc": 1e-3, "euler_acc": 1e-3, "force_rate": 1e-6, "wheel_speed": 1e-1}
+        default_factory=lambda: {
+            "base_acc": 1e-3,
+            "euler_acc": 1e-3,
+            "force_rate": 1e-6,
+            "wheel_speed": 1e-1,
+            "wheel_offset": 1e-1,
+            "force_norm": 1e-3,
+        }
     )
     mass: float | None = None
     inertia: tuple[float, float, float] | None = None

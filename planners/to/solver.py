@@ -24,6 +24,20 @@ from wl_envs.trajectory import DT, FORMAT_VERSION, Trajectory
 
 MAX_SPEED = 2.5  # [m/s] an average speed above this is out of reach (wheel limit 3 m/s)
 
+# IPOPT's primal-dual warm start: a small initial barrier parameter and little push of the point
+# and its multipliers away from the bounds. Measured on the drive family (from the solution and
+# multipliers of a goal 1 cm / 5 cm away): 5 / 12 iterations here, 7 / 11 with mu 1e-2 and
+# pushes 1e-3, against 21 / 25 from the heuristic initialization.
+WARM_START_OPTIONS = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.mu_init": 1e-4,
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_bound_frac": 1e-6,
+    "ipopt.warm_start_slack_bound_push": 1e-6,
+    "ipopt.warm_start_slack_bound_frac": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+}
+
 
 @dataclass
 class TOResult:
@@ -35,6 +49,8 @@ class TOResult:
         layout: list of {name, start, size, shape}.
         stats: IPOPT status, iterations, wall time [s], final constraint violation, sizes.
         nlp: the formulation (its `evaluate` function samples the solution at any time).
+        lam_g, lam_x: the multipliers of the constraints and of the variables' bounds at the
+            solution (for a primal-dual warm start of a nearby problem).
     """
 
     trajectory: Trajectory
@@ -42,6 +58,8 @@ class TOResult:
     layout: list[dict]
     stats: dict
     nlp: NlpFormulation
+    lam_g: np.ndarray | None = None
+    lam_x: np.ndarray | None = None
 
     def sample(self, times) -> dict[str, np.ndarray]:
         """The solution at arbitrary times [s] (exact spline values and derivatives)."""
@@ -103,7 +121,7 @@ def plan(
     config: TOConfig | None = None,
     initial_guess: Trajectory | np.ndarray | None = None,
     verbose: bool = False,
-    warm_start: bool = False,
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> TOResult:
     """Solve the TO of `scenario`.
 
@@ -115,8 +133,10 @@ def plan(
             (its contact flags give the gait); or a full decision vector laid out as the
             heuristic initialization's (`TOResult.layout`).
         verbose: print IPOPT's iterations.
-        warm_start: with an `initial_guess`, start IPOPT in warm-start mode (small initial
-            barrier parameter, minimal bound push): for guesses close to the solution.
+        multipliers: with a decision vector as `initial_guess`, its constraint and bound
+            multipliers `(lam_g, lam_x)` (as `TOResult.lam_g`, `TOResult.lam_x`): IPOPT then starts
+            in its primal-dual warm-start mode (`WARM_START_OPTIONS`). A primal guess alone gains
+            little: IPOPT re-centres it (measured in `benchmarks/warmstart_limits.py`).
     """
     if isinstance(scenario, str):
         scenario = make_scenario(scenario)
@@ -156,22 +176,25 @@ def plan(
         "ipopt.mu_strategy": "adaptive",
         "ipopt.linear_solver": "mumps",
     }
-    if warm_start and initial_guess is not None:
-        # start IPOPT near its solution: a small barrier and little push away from the bounds
-        options.update(
-            {
-                "ipopt.warm_start_init_point": "yes",
-                "ipopt.mu_init": 1e-4,
-                "ipopt.warm_start_bound_push": 1e-6,
-                "ipopt.warm_start_mult_bound_push": 1e-6,
-                "ipopt.warm_start_slack_bound_push": 1e-6,
-            }
-        )
+    duals = {}
+    if multipliers is not None:
+        if not isinstance(initial_guess, np.ndarray):
+            raise ConfigError("multipliers need a decision vector as initial_guess (the layout of TOResult.layout)")
+        lam_g, lam_x = (np.asarray(m, float).ravel() for m in multipliers)
+        if lam_g.shape != nlp.lbg.shape or lam_x.shape != nlp.lbw.shape:
+            raise ConfigError(
+                f"multipliers must have {nlp.lbg.size} (constraints) and {nlp.lbw.size} (variables) entries, "
+                f"got {lam_g.size} and {lam_x.size}"
+            )
+        if not (np.isfinite(lam_g).all() and np.isfinite(lam_x).all()):
+            raise ConfigError("multipliers must be finite")
+        options.update(WARM_START_OPTIONS)
+        duals = {"lam_g0": lam_g, "lam_x0": lam_x}
     t0 = time.perf_counter()
     solver = _solver(nlp, options)
     setup_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol = solver(x0=w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
+    sol = solver(x0=w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg, **duals)
     solve_s = time.perf_counter() - t0
     st = solver.stats()
     w = np.asarray(sol["x"]).ravel()
@@ -208,7 +231,8 @@ def plan(
             stats=stats,
         )
     trajectory = to_trajectory(nlp, w, scenario, robot, mass, stats)
-    return TOResult(trajectory, w, nlp.layout.describe(), stats, nlp)
+    lam_g, lam_x = (np.asarray(sol[k]).ravel() for k in ("lam_g", "lam_x"))
+    return TOResult(trajectory, w, nlp.layout.describe(), stats, nlp, lam_g, lam_x)
 
 
 def to_trajectory(

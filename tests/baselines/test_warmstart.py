@@ -55,7 +55,8 @@ def test_learned_initialization_saves_iterations_on_a_training_sample(tiny):
     i = int(np.argmax(train.iterations))  # the hardest training sample for the heuristic
     scenario = TINY.scenario(train.params[i])
     heuristic = plan(scenario)
-    learned = plan(scenario, initial_guess=model.predict(train.params[i]))
+    w, lam_g, lam_x = model.predict_warm_start(train.params[i])
+    learned = plan(scenario, initial_guess=w, multipliers=(lam_g, lam_x))
     assert learned.stats["iterations"] < heuristic.stats["iterations"]
 
 
@@ -66,6 +67,8 @@ def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
     p = data.part("train").params[0]
     assert np.allclose(again.predict(p), model.predict(p))
     assert again.meta["family"] == TINY.name and again.meta["layout_size"] == data.w.shape[1]
+    for a, b in zip(again.predict_warm_start(p), model.predict_warm_start(p), strict=True):
+        assert np.allclose(a, b)
     assert model.predict(np.array([np.nan, 0.0, 0.0])) is None  # non-finite input
     assert model.predict(np.array([3.0, 0.0, 0.0])) is None  # out of the family's range
     with torch.no_grad():
@@ -74,5 +77,6 @@ def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
     assert again.predict(p) is None  # non-finite output
     inits, fallback = initializations(again, data.part("train"), p)
     assert inits["learned"] is None and fallback["learned"] and not fallback["nearest"]  # heuristic, flagged
-    near = nearest(data.part("train"), data.part("train").params[1])
-    assert np.array_equal(near, data.part("train").w[1])
+    train = data.part("train")
+    near = nearest(train, train.params[1])
+    assert all(np.array_equal(a, b) for a, b in zip(near, (train.w[1], train.lam_g[1], train.lam_x[1]), strict=True))

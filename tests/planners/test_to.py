@@ -76,6 +76,21 @@ def test_initial_guess_api(short_drive):
     np.testing.assert_allclose(from_traj.trajectory.base_pos, short_drive.trajectory.base_pos, atol=5e-3)
 
 
+def test_primal_dual_warm_start(short_drive):
+    """The solution with its multipliers is a KKT point: IPOPT's warm-start mode stops at once,
+    where the decision vector alone costs it its barrier re-centring."""
+    scenario, w = short_drive.nlp.scenario, short_drive.w
+    lam = (short_drive.lam_g, short_drive.lam_x)
+    assert lam[0].shape == short_drive.nlp.lbg.shape and lam[1].shape == w.shape
+    warm = plan(scenario, initial_guess=w, multipliers=lam)
+    assert warm.stats["iterations"] <= 2 < plan(scenario, initial_guess=w).stats["iterations"]
+    np.testing.assert_allclose(warm.trajectory.base_pos, short_drive.trajectory.base_pos, atol=1e-4)
+    with pytest.raises(ConfigError, match="multipliers must have"):
+        plan(scenario, initial_guess=w, multipliers=(lam[0][:3], lam[1]))
+    with pytest.raises(ConfigError, match="need a decision vector"):
+        plan(scenario, multipliers=lam)
+
+
 def test_constraint_jacobians_match_finite_differences(params):
     scenario = make_scenario("TrotForward", duration=0.6, goal_xy=(0.2, 0.0))
     guess, schedule = heuristic_guess(scenario, params, params.total_mass)
