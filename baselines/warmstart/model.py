@@ -9,16 +9,17 @@ re-centres and gains little, `benchmarks/warmstart_limits.py`): interpolated bet
 `K_MULTIPLIERS` training samples nearest in standardized parameters, inverse-distance weighted,
 from a memory of the training set's multipliers kept in the checkpoint. Chosen by measurement on
 the validation split (10 members per family, median IPOPT iterations; heuristic 31 drive / 29.5
-trot): the network's decision vector with these multipliers 9 / 10.5; with the multipliers from
-the network too (a second PCA-8 head) 11.5 / 13 -- the multipliers' sparse active-set pattern is
-blurred by PCA (its reconstruction floor on validation was worse than the mean's); the nearest
-sample's own decision vector and multipliers 13.5; the network's decision vector alone 22.5.
+trot): the network's decision vector with these multipliers 9 / 10.5; with multipliers from the
+network too (a second PCA-8 head) 11.5 / 13 -- PCA blurs the multipliers' sparse active-set
+pattern (its reconstruction of the validation multipliers was worse than their mean); on drive,
+the nearest sample's own decision vector and multipliers 13.5, the network's decision vector
+alone 22.5.
 
 For the decision vector, PCA-8 + an MLP of 128 units (on 80 training samples per family):
 validation loss (standardized MSE) 0.15 drive / 0.11 trot, PCA floor 0.05 / 0.08; 16 or 32
-components did no better (0.15-0.19 on drive), nor 64 units (0.16). A direct MLP on every entry
-(`wl-warmstart train --components 0`) reaches 0.12 / 0.11; PCA-8 is kept for a checkpoint a
-tenth the size, its iterations were not measured apart in this round.
+components did no better (0.13-0.19 on drive), nor 64 units (0.16). A direct MLP on every entry
+(`wl-warmstart train --components 0`) reaches 0.12 / 0.11; its IPOPT iterations were not
+measured in this round, PCA-8 stays the default.
 
 The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis,
 the multiplier memory (float32) and metadata (family, parameter ranges, layout size, dataset

@@ -26,7 +26,7 @@ MAX_SPEED = 2.5  # [m/s] an average speed above this is out of reach (wheel limi
 
 # IPOPT's primal-dual warm start: a small initial barrier parameter and little push of the point
 # and its multipliers away from the bounds. Measured on the drive family (from the solution and
-# multipliers of a goal 1 cm / 5 cm away): 5 / 12 iterations here, 7 / 11 with mu 1e-2 and
+# multipliers of a goal 1 cm / 5 cm away, one member): 5 / 12 iterations here, 7 / 11 with mu 1e-2 and
 # pushes 1e-3, against 21 / 25 from the heuristic initialization.
 WARM_START_OPTIONS = {
     "ipopt.warm_start_init_point": "yes",
