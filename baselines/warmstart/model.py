@@ -18,8 +18,8 @@ alone 22.5.
 For the decision vector, PCA-8 + an MLP of 128 units (on 80 training samples per family):
 validation loss (standardized MSE) 0.15 drive / 0.11 trot, PCA floor 0.05 / 0.08; 16 or 32
 components did no better (0.13-0.19 on drive), nor 64 units (0.16). A direct MLP on every entry
-(`wl-warmstart train --components 0`) reaches 0.12 / 0.11; its IPOPT iterations were not
-measured in this round, PCA-8 stays the default.
+(`wl-warmstart train --components 0`) reaches 0.12 / 0.11, but on drive's validation split it
+needed 10 median IPOPT iterations against PCA-8's 9, so PCA-8 stays the default.
 
 The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis,
 the multiplier memory (float32) and metadata (family, parameter ranges, layout size, dataset
