@@ -25,9 +25,9 @@ from wl_envs.trajectory import DT, FORMAT_VERSION, Trajectory
 MAX_SPEED = 2.5  # [m/s] an average speed above this is out of reach (wheel limit 3 m/s)
 
 # IPOPT's primal-dual warm start: a small initial barrier parameter and little push of the point
-# and its multipliers away from the bounds. Measured on the drive family (from the solution and
-# multipliers of a goal 1 cm / 5 cm away, one member): 5 / 12 iterations here, 7 / 11 with mu 1e-2 and
-# pushes 1e-3, against 21 / 25 from the heuristic initialization.
+# and its multipliers away from the bounds. Picked on a sweep (one drive member, from the solution
+# and multipliers of a goal 1 cm / 5 cm away: 5 / 12 iterations with these, 7 / 11 with mu 1e-2 and
+# pushes 1e-3, 21 / 25 from the heuristic); medians in `benchmarks/warmstart_limits.py`.
 WARM_START_OPTIONS = {
     "ipopt.warm_start_init_point": "yes",
     "ipopt.mu_init": 1e-4,
