@@ -156,12 +156,12 @@ class WarmStartModel:
         w = self.predict_batch(params)[0]
         return w if np.all(np.isfinite(w)) else None
 
-    def multipliers(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lam_g, lam_x) for `params`: the memory's `K_MULTIPLIERS` nearest training samples
-        (standardized parameters), inverse-distance weighted."""
+    def multipliers(self, params: np.ndarray, k: int = K_MULTIPLIERS) -> tuple[np.ndarray, np.ndarray]:
+        """(lam_g, lam_x) for `params`: the memory's `k` nearest training samples (standardized
+        parameters), inverse-distance weighted."""
         s = self.stats
         d = np.linalg.norm((s["memory_params"] - np.asarray(params, float)) / s["p_std"], axis=1)
-        near = np.argsort(d)[:K_MULTIPLIERS]
+        near = np.argsort(d)[:k]
         weight = 1.0 / (d[near] + 1e-9)
         lam = (weight / weight.sum()) @ s["memory_lam"][near].astype(float)
         ng = lam.size - s["w_mean"].size

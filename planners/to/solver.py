@@ -58,8 +58,8 @@ class TOResult:
     layout: list[dict]
     stats: dict
     nlp: NlpFormulation
-    lam_g: np.ndarray | None = None
-    lam_x: np.ndarray | None = None
+    lam_g: np.ndarray
+    lam_x: np.ndarray
 
     def sample(self, times) -> dict[str, np.ndarray]:
         """The solution at arbitrary times [s] (exact spline values and derivatives)."""

@@ -45,6 +45,7 @@ def test_splits_and_families():
 def test_trains_below_its_initial_validation_loss(tiny):
     _, data, _, history = tiny
     assert len(data.part("train")) == 6
+    assert data.lam_g.shape == (len(data), data.lam_g.shape[1]) and data.lam_x.shape == data.w.shape
     assert history["val_loss"] < history["val_loss_init"]
     assert history["train_loss"][-1][1] < 0.1 * history["train_loss"][0][1]
 
@@ -69,6 +70,11 @@ def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
     assert again.meta["family"] == TINY.name and again.meta["layout_size"] == data.w.shape[1]
     for a, b in zip(again.predict_warm_start(p), model.predict_warm_start(p), strict=True):
         assert np.allclose(a, b)
+    # the multiplier memory at a training sample's own parameters gives back its multipliers
+    lam_g, lam_x = again.multipliers(p)
+    train = data.part("train")
+    scale = np.abs(train.lam_g[0]).max()
+    assert np.abs(lam_g - train.lam_g[0]).max() <= 1e-5 * scale and lam_x.shape == train.lam_x[0].shape
     assert model.predict(np.array([np.nan, 0.0, 0.0])) is None  # non-finite input
     assert model.predict(np.array([3.0, 0.0, 0.0])) is None  # out of the family's range
     with torch.no_grad():

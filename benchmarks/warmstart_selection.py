@@ -1,0 +1,86 @@
+"""The warm-start model's design, measured on the validation split (never the test split, which
+`wl-warmstart eval` reports): IPOPT's iterations from the heuristic (as stored in the dataset)
+and from each candidate initialization --
+  learned         PCA-8 + MLP decision vector, multipliers from the 3 nearest training samples
+  learned_k1      the same decision vector, the nearest training sample's multipliers
+  direct_mlp      a direct MLP (no PCA) decision vector, multipliers as `learned`
+  nearest         the nearest training sample's own decision vector and multipliers
+  learned_primal  the PCA-8 + MLP decision vector alone (no multipliers)
+and, with ``--dense`` where the dataset holds 2n samples, `learned` trained on 2n instead of n.
+
+Needs a dataset (``wl-warmstart generate --n 100``, or ``--n 200`` for ``--dense``). Writes
+``results/warmstart_selection_<family>.json``. Run from ``benchmarks/``:
+``PYTHONPATH=.. python warmstart_selection.py --family drive --data ../runs/warmstart``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from baselines.warmstart.dataset import Dataset, load
+from baselines.warmstart.evaluate import nearest
+from baselines.warmstart.families import family
+from baselines.warmstart.model import WarmStartModel
+from planners.to.solver import plan
+
+
+def _first(data: Dataset, n: int) -> Dataset:
+    keep = data.index < n
+    return Dataset(data.family, *(getattr(data, k)[keep] for k in data._arrays()))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--family", required=True)
+    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument("--n", type=int, default=100, help="use samples 0 .. n-1 (default 100)")
+    parser.add_argument("--dense", action="store_true", help="also train on samples 0 .. 2n-1")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "results")
+    args = parser.parse_args(argv)
+    fam = family(args.family)
+    full = load(args.family, args.data)
+    data = _first(full, args.n)
+    train, val = data.part("train"), data.part("val")
+    pca, _ = WarmStartModel.fit(train, val)
+    direct, _ = WarmStartModel.fit(train, val, n_components=0)
+    dense = None
+    if args.dense:
+        big = _first(full, 2 * args.n)
+        dense, _ = WarmStartModel.fit(big.part("train"), val)
+    rows = []
+    for j, params in enumerate(val.params):
+        scenario = fam.scenario(params)
+        w = pca.predict(params)
+        near_w, *near_lam = nearest(train, params)
+        inits = {
+            "learned": (w, pca.multipliers(params)),
+            "learned_k1": (w, pca.multipliers(params, k=1)),
+            "direct_mlp": (direct.predict(params), pca.multipliers(params)),
+            "nearest": (near_w, near_lam),
+            "learned_primal": (w, None),
+        }
+        if dense is not None:
+            inits["learned_dense"] = (dense.predict(params), dense.multipliers(params))
+        row = {"index": int(val.index[j]), "heuristic": int(val.iterations[j])}
+        for name, (guess, lam) in inits.items():
+            row[name] = plan(scenario, initial_guess=guess, multipliers=lam).stats["iterations"]
+        print(row, flush=True)
+        rows.append(row)
+    median = {k: float(np.median([r[k] for r in rows])) for k in rows[0] if k != "index"}
+    print("median:", median)
+    out = {"family": args.family, "n_train": len(train), "n_val": len(val), "rows": rows, "median": median,
+           "date": time.strftime("%Y-%m-%d")}  # fmt: skip
+    if dense is not None:
+        out["n_train_dense"] = dense.meta["n_train"]
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / f"warmstart_selection_{args.family}.json").write_text(json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
