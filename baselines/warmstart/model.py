@@ -7,19 +7,18 @@ standardized parameters to those coefficients, and the full vector is rebuilt fr
 The multipliers (IPOPT's primal-dual warm start needs them: from a primal guess alone IPOPT
 re-centres and gains little, `benchmarks/warmstart_limits.py`): interpolated between the
 `K_MULTIPLIERS` training samples nearest in standardized parameters, inverse-distance weighted,
-from a memory of the training set's multipliers kept in the checkpoint. Chosen by measurement on
-the validation split (10 members per family, median IPOPT iterations; heuristic 31 drive / 29.5
-trot): the network's decision vector with these multipliers 9 / 10.5; with multipliers from the
-network too (a second PCA-8 head) 11.5 / 13 -- PCA blurs the multipliers' sparse active-set
-pattern (its reconstruction of the validation multipliers was worse than their mean); on drive,
-the nearest sample's own decision vector and multipliers 13.5, the network's decision vector
-alone 22.5.
+from a memory of the training set's multipliers kept in the checkpoint.
 
-For the decision vector, PCA-8 + an MLP of 128 units (on 80 training samples per family):
-validation loss (standardized MSE) 0.15 drive / 0.11 trot, PCA floor 0.05 / 0.08; 16 or 32
-components did no better (0.13-0.19 on drive), nor 64 units (0.16). A direct MLP on every entry
-(`wl-warmstart train --components 0`) reaches 0.12 / 0.11, but on drive's validation split it
-needed 10 median IPOPT iterations against PCA-8's 9, so PCA-8 stays the default.
+Chosen by measurement on the validation split (`benchmarks/warmstart_selection.py`,
+`results/warmstart_selection_*.json`; 10 members per family, 80 training solves, median IPOPT
+iterations, drive / trot): heuristic 31 / 29.5; this model 9 / 12; the same decision vector with
+the nearest sample's multipliers only 10.5 / 13; a direct MLP (no PCA, `wl-warmstart train
+--components 0`) with these multipliers 10 / 13.5; the nearest sample's own decision vector and
+multipliers 13.5 / 12.5; the decision vector alone 22 / 25.5. Trained on 160 drive solves instead
+of 80 (same settings) the model needed 12.5, not fewer. An exploratory second PCA-8 head for the
+multipliers did worse (11.5 / 13, not kept): PCA blurs their sparse active-set pattern.
+Validation loss of the decision vector (standardized MSE): 0.15 drive / 0.11 trot with PCA-8 and
+128 units (PCA floor 0.05 / 0.08), 0.12 / 0.11 direct.
 
 The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis,
 the multiplier memory (float32) and metadata (family, parameter ranges, layout size, dataset

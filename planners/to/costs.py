@@ -2,10 +2,12 @@
 
 The thesis poses the TO as a feasibility problem; these small terms pick a smooth solution
 among the feasible ones, and a unique one: `wheel_offset` and `force_norm` (and the last node in
-`wheel_speed`) fix directions that nothing else did. Without them the plans of two drive goals
-1 mm apart differed by up to 9 cm in the wheels' positions and 1.4 m/s in their end velocities;
-with them by at most 4 mm, and IPOPT needs fewer iterations from the heuristic initialization
-(Gap 301 -> 71, drive family member 0 28 -> 22), because the problem is better conditioned.
+`wheel_speed`) fix directions that nothing else did. `benchmarks/to_uniqueness.py`: for two
+drive goals 1 mm / 1 mrad apart, without `wheel_offset` and `force_norm` the planned wheel
+positions differ by up to 3.6 cm and the forces by 0.13 m g / 4; with them by 1.6 mm and 0.004,
+and IPOPT needs 22 iterations instead of 35 (Gap 301 -> 71, `results/to_benchmark.md`): the
+problem is better conditioned. (Before the last node entered `wheel_speed` the wheel positions
+differed by up to 9 cm and the end velocities by 1.4 m/s; an exploratory measurement.)
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ def wheel_speed(nlp):
     wheels roll under their hips and swing no faster than they must. Without it the node
     velocities, which no constraint fixes along the rolling direction, let the cubics flail
     between the nodes where the constraints hold (the last node's too: left out, it moved by
-    up to 1.4 m/s between the plans of goals 1 mm apart)."""
+    up to 1.4 m/s between the plans of goals 1 mm apart, an exploratory measurement)."""
     total, count = 0, 0
     for i in range(len(LEGS)):
         V = nlp.motion[i][1]
@@ -67,8 +69,8 @@ def wheel_speed(nlp):
 def wheel_offset(nlp):
     """Mean squared offset [m^2] of the wheels' contact nodes in contact phases from their
     nominal positions under the hips (base frame). Nothing else fixes where along its rolling
-    direction, within the kinematic box, a wheel rolls: without it a 1 mm change of the goal moved
-    planned wheels by up to 9 cm (drive family), which no warm start can predict."""
+    direction, within the kinematic box, a wheel rolls: without it (and `force_norm`) a 1 mm change
+    of the goal moved planned wheels by up to 3.6 cm (`benchmarks/to_uniqueness.py`)."""
     total, count = 0, 0
     for i in range(len(LEGS)):
         P = nlp.motion[i][0]
