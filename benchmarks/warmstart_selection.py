@@ -1,11 +1,14 @@
 """The warm-start model's design, measured on the validation split (never the test split, which
 `wl-warmstart eval` reports): IPOPT's iterations from the heuristic (as stored in the dataset)
 and from each candidate initialization --
-  learned         PCA-8 + MLP decision vector, multipliers from the 3 nearest training samples
+  learned         the model as `wl-warmstart train` fits it: an MLP's decision vector (every
+                  entry), multipliers from the 3 nearest training samples
   learned_k1      the same decision vector, the nearest training sample's multipliers
-  direct_mlp      a direct MLP (no PCA) decision vector, multipliers as `learned`
+  pca8            an MLP onto 8 principal components of the decision vector, multipliers as `learned`
   nearest         the nearest training sample's own decision vector and multipliers
-  learned_primal  the PCA-8 + MLP decision vector alone (no multipliers)
+  tangent         the same moved to first order along the sample's derivatives (dataset `d*_dp`)
+  tangent_w       the tangent decision vector, multipliers as `learned`
+  learned_primal  the learned decision vector alone (no multipliers)
 and, with ``--dense`` where the dataset holds 2n samples, `learned` trained on 2n instead of n.
 
 Needs a dataset (``wl-warmstart generate --n 100``, or ``--n 200`` for ``--dense``). Writes
@@ -23,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.warmstart.dataset import Dataset, load
-from baselines.warmstart.evaluate import nearest
+from baselines.warmstart.evaluate import nearest, tangent
 from baselines.warmstart.families import family
 from baselines.warmstart.model import WarmStartModel
 from planners.to.solver import plan
@@ -46,8 +49,8 @@ def main(argv=None) -> int:
     full = load(args.family, args.data)
     data = _first(full, args.n)
     train, val = data.part("train"), data.part("val")
-    pca, _ = WarmStartModel.fit(train, val)
-    direct, _ = WarmStartModel.fit(train, val, n_components=0)
+    model, _ = WarmStartModel.fit(train, val)
+    pca, _ = WarmStartModel.fit(train, val, n_components=8)
     dense = None
     if args.dense:
         big = _first(full, 2 * args.n)
@@ -55,13 +58,16 @@ def main(argv=None) -> int:
     rows = []
     for j, params in enumerate(val.params):
         scenario = fam.scenario(params)
-        w = pca.predict(params)
+        w = model.predict(params)
         near_w, *near_lam = nearest(train, params)
+        tan_w, *tan_lam = tangent(train, params)
         inits = {
-            "learned": (w, pca.multipliers(params)),
-            "learned_k1": (w, pca.multipliers(params, k=1)),
-            "direct_mlp": (direct.predict(params), pca.multipliers(params)),
+            "learned": (w, model.multipliers(params)),
+            "learned_k1": (w, model.multipliers(params, k=1)),
+            "pca8": (pca.predict(params), model.multipliers(params)),
             "nearest": (near_w, near_lam),
+            "tangent": (tan_w, tan_lam),
+            "tangent_w": (tan_w, model.multipliers(params)),
             "learned_primal": (w, None),
         }
         if dense is not None:

@@ -1,7 +1,7 @@
 """`wl-warmstart generate | train | eval`: the learned TO warm-start, end to end.
 
 wl-warmstart generate --family trot --n 100 --data runs/warmstart     # TO solves, resumable
-wl-warmstart train --family trot --data runs/warmstart --out trot.pt  # PCA + MLP, prints losses
+wl-warmstart train --family trot --data runs/warmstart --out trot.pt  # MLP, prints losses
 wl-warmstart eval --family trot --data runs/warmstart --checkpoint trot.pt --out results
 """
 
@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     g.add_argument("--n", type=int, default=100, help="samples per family (10%% test, 10%% validation)")
     t = sub.add_parser("train", parents=[common], help="fit the model; --out is a file (one family) or a folder")
     t.add_argument("--out", type=Path, default=None, help="checkpoint path or folder (default: the shipped ones)")
-    t.add_argument("--components", type=int, default=8, help="PCA components (0: a direct MLP)")
+    t.add_argument("--components", type=int, default=0, help="PCA components (default 0: the direct MLP)")
     t.add_argument("--epochs", type=int, default=3000)
     e = sub.add_parser(
         "eval",
@@ -92,13 +92,15 @@ def _train(args) -> int:
             )
             return 2
         model, hist = WarmStartModel.fit(train, val, n_components=args.components, epochs=args.epochs)
-        _, hist_direct = WarmStartModel.fit(train, val, n_components=0, epochs=args.epochs)
+        other = 8 if args.components == 0 else 0
+        _, hist_other = WarmStartModel.fit(train, val, n_components=other, epochs=args.epochs)
         path = model.save(_checkpoint_path(args.out, name, len(args.family) == 1))
         print(
             f"{name}: {len(train)} train / {len(val)} val; validation loss (standardized MSE) "
             f"{hist['val_loss_init']:.3f} at init -> {hist['val_loss']:.4f} "
             f"(PCA floor {hist['pca_floor_val_loss']:.4f}); "
-            f"direct MLP: {hist_direct['val_loss']:.4f}; {hist['train_time_s']:.1f} s; saved {path}"
+            f"with {other or 'no'} PCA components instead: {hist_other['val_loss']:.4f}; "
+            f"{hist['train_time_s']:.1f} s; saved {path}"
         )
     return 0
 

@@ -3,8 +3,11 @@
 One sample per file, ``DIR/<family>/<index>.npz`` (written atomically; a rerun skips what exists):
 ``params`` (3,), ``w`` (the solution's decision vector, or IPOPT's last iterate when it failed),
 ``lam_g`` and ``lam_x`` (its constraint and bound multipliers; empty when it failed),
-``success``, ``iterations``, ``solve_time_s``, ``status``, and the solution's Trajectory arrays
-(``traj_*``). Splits follow the sample index (`families.split_of`).
+``success``, ``iterations``, ``solve_time_s``, ``status``, the derivatives of the solution and
+its multipliers with respect to the parameters (``dw_dp`` (nw, 3), ``dlam_g_dp``, ``dlam_x_dp``,
+float32, from `planners.to.solver.goal_sensitivity`; ``sensitivity_ok`` False and zeros where a
+re-solve failed), and the solution's Trajectory arrays (``traj_*``). Splits follow the sample index
+(`families.split_of`).
 """
 
 from __future__ import annotations
@@ -16,15 +19,17 @@ from pathlib import Path
 import numpy as np
 
 from baselines.executor import execute
-from baselines.warmstart.families import Family, family, split_of
-from wl_envs.errors import PlanningError
+from baselines.warmstart.families import PARAMS, Family, family, split_of
+from wl_envs.errors import ConfigError, PlanningError
 from wl_envs.files import atomic_savez
 from wl_envs.trajectory import ARRAY_SHAPES
 
 
 def solve_sample(index: int, family_name: str, out: str) -> dict:
     """Solve sample `index` of the family from the heuristic initialization and store it."""
-    from planners.to.solver import plan
+    from planners.to.solver import GOAL_PARAMS, goal_sensitivity, plan
+
+    assert PARAMS == GOAL_PARAMS  # the family's parameters are the goal's
 
     fam = family(family_name)
     params = fam.sample(index)
@@ -34,7 +39,14 @@ def solve_sample(index: int, family_name: str, out: str) -> dict:
         result = plan(scenario)
         w, stats, traj = result.w, result.stats, result.trajectory
         arrays = {f"traj_{k}": getattr(traj, k) for k in ARRAY_SHAPES}
-        arrays.update(lam_g=result.lam_g, lam_x=result.lam_x)
+        arrays.update(lam_g=result.lam_g, lam_x=result.lam_x, sensitivity_ok=True)
+        try:
+            sens = goal_sensitivity(result, scenario)
+        except PlanningError:
+            zero = np.zeros((result.w.size, 3))
+            sens = {"w": zero, "lam_g": np.zeros((result.lam_g.size, 3)), "lam_x": zero}
+            arrays["sensitivity_ok"] = False
+        arrays.update({f"d{k}_dp": sens[k].astype(np.float32) for k in ("w", "lam_g", "lam_x")})
     except PlanningError as e:
         w, stats, arrays = e.last_iterate, e.stats, {"lam_g": np.zeros(0), "lam_x": np.zeros(0)}
     atomic_savez(
@@ -65,7 +77,9 @@ class Dataset:
     """Arrays of the stored samples of one family (successful solves only).
 
     Attributes: index (n,), params (n, 3), w (n, nw), lam_g (n, ng), lam_x (n, nw),
-    iterations (n,), solve_time_s (n,), split (n,) of "train" / "val" / "test".
+    iterations (n,), solve_time_s (n,), split (n,) of "train" / "val" / "test", and the
+    derivatives with respect to the parameters dw_dp (n, nw, 3), dlam_g_dp (n, ng, 3),
+    dlam_x_dp (n, nw, 3) (zeros where `sensitivity_ok` (n,) is False).
     """
 
     family: str
@@ -77,6 +91,10 @@ class Dataset:
     iterations: np.ndarray
     solve_time_s: np.ndarray
     split: np.ndarray
+    dw_dp: np.ndarray
+    dlam_g_dp: np.ndarray
+    dlam_x_dp: np.ndarray
+    sensitivity_ok: np.ndarray
 
     def _arrays(self) -> list[str]:
         return [f.name for f in fields(self) if f.name != "family"]
@@ -94,21 +112,32 @@ class Dataset:
         return Dataset(parts[0].family, *(np.concatenate([getattr(p, k) for p in parts]) for k in keys))
 
 
+SENSITIVITY_KEYS = ("dw_dp", "dlam_g_dp", "dlam_x_dp")
+
+
 def load(family_name: str, root: Path) -> Dataset:
-    """The successful samples stored under ``root/<family>/`` (an empty Dataset when none)."""
+    """The successful samples stored under ``root/<family>/`` (an empty Dataset when none).
+    Raises `ConfigError` for a sample stored before the sensitivities were (regenerate it)."""
     files = sorted((Path(root) / family_name).glob("*.npz"), key=lambda p: int(p.stem))
     rows = []
     for p in files:
         with np.load(p) as z:
-            if bool(z["success"]):
-                rows.append(
-                    (int(p.stem), z["params"], z["w"], z["lam_g"], z["lam_x"], int(z["iterations"]),
-                     float(z["solve_time_s"]))
-                )  # fmt: skip
+            if not bool(z["success"]):
+                continue
+            if "dw_dp" not in z:
+                raise ConfigError(
+                    f"{p} has no sensitivities (a dataset from before they were stored): delete it, or the "
+                    f"folder, and run `wl-warmstart generate` again"
+                )
+            rows.append(
+                (int(p.stem), z["params"], z["w"], z["lam_g"], z["lam_x"], int(z["iterations"]),
+                 float(z["solve_time_s"]), *(z[k].astype(float) for k in SENSITIVITY_KEYS),
+                 bool(z["sensitivity_ok"]))
+            )  # fmt: skip
     if not rows:
         empty = np.zeros(0)
         return Dataset(family_name, empty.astype(int), np.zeros((0, 3)), *(np.zeros((0, 0)),) * 3, empty, empty,
-                       empty.astype(str))  # fmt: skip
+                       empty.astype(str), *(np.zeros((0, 0, 3)),) * 3, empty.astype(bool))  # fmt: skip
     index = np.array([r[0] for r in rows])
     columns = [np.stack([r[k] for r in rows]) for k in range(1, 5)]
     return Dataset(
@@ -118,4 +147,6 @@ def load(family_name: str, root: Path) -> Dataset:
         np.array([r[5] for r in rows]),
         np.array([r[6] for r in rows]),
         np.array([split_of(i) for i in index]),
+        *(np.stack([r[k] for r in rows]) for k in (7, 8, 9)),
+        np.array([r[10] for r in rows]),
     )

@@ -1,9 +1,9 @@
 """Held-out evaluation: IPOPT from the heuristic initialization vs the learned guess (the
 network's decision vector with multipliers from the model's memory, `WarmStartModel`) vs the
 nearest training sample's solution and multipliers (in standardized parameters; the
-"memory of motion" baseline), and the learned decision vector alone; each result re-checked on
-the fine grid. The primal-dual guesses start IPOPT in its warm-start mode
-(`planners.to.solver.WARM_START_OPTIONS`).
+"memory of motion" baseline) vs the same moved to first order along its stored derivatives
+(`tangent`), and the learned decision vector alone; each result re-checked on the fine grid.
+The primal-dual guesses start IPOPT in its warm-start mode (`planners.to.solver.WARM_START_OPTIONS`).
 
 Each test sample is one task (`baselines.executor`); its solves run in the same worker,
 after one untimed solve that sets up IPOPT for the family's NLP, so that no initialization pays
@@ -23,15 +23,31 @@ from baselines.warmstart.dataset import Dataset, load
 from baselines.warmstart.families import family
 from baselines.warmstart.model import WarmStartModel
 
-INITS = ("heuristic", "learned", "nearest", "learned_primal")
+INITS = ("heuristic", "learned", "nearest", "tangent", "learned_primal")
+
+
+def _nearest_index(train: Dataset, params: np.ndarray) -> int:
+    scale = train.params.std(0) + 1e-9
+    return int(np.argmin(np.linalg.norm((train.params - params) / scale, axis=1)))
 
 
 def nearest(train: Dataset, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(w, lam_g, lam_x) of the training sample nearest to `params` (standardized distance)."""
-    scale = train.params.std(0) + 1e-9
-    d = np.linalg.norm((train.params - params) / scale, axis=1)
-    i = int(np.argmin(d))
+    i = _nearest_index(train, params)
     return train.w[i], train.lam_g[i], train.lam_x[i]
+
+
+def tangent(train: Dataset, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The nearest training sample's (w, lam_g, lam_x) moved to `params` to first order, along
+    its stored derivatives (`planners.to.solver.goal_sensitivity`): the memory of motion with
+    a tangential predictor."""
+    i = _nearest_index(train, params)
+    dp = np.asarray(params, float) - train.params[i]
+    return (
+        train.w[i] + train.dw_dp[i] @ dp,
+        train.lam_g[i] + train.dlam_g_dp[i] @ dp,
+        train.lam_x[i] + train.dlam_x_dp[i] @ dp,
+    )
 
 
 def initializations(model: WarmStartModel, train: Dataset, params: np.ndarray) -> tuple[dict, dict]:
@@ -44,6 +60,7 @@ def initializations(model: WarmStartModel, train: Dataset, params: np.ndarray) -
         "heuristic": None,
         "learned": learned,
         "nearest": nearest(train, params),
+        "tangent": tangent(train, params),
         "learned_primal": None if learned is None else (learned[0], None, None),
     }
     return inits, {name: name.startswith("learned") and learned is None for name in inits}

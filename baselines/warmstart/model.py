@@ -72,7 +72,7 @@ class WarmStartModel:
         cls,
         train: Dataset,
         val: Dataset,
-        n_components: int = 8,
+        n_components: int = 0,
         epochs: int = 3000,
         lr: float = 3e-3,
         hidden: int = 128,
@@ -81,7 +81,7 @@ class WarmStartModel:
     ) -> tuple[WarmStartModel, dict]:
         """Train on `train`, report the loss on `val` (mean squared error of the standardized
         decision vector) at initialization and after training. ``n_components=0`` trains the
-        direct MLP (no PCA) for comparison. Returns (model, history)."""
+        direct MLP (no PCA, the default). Returns (model, history)."""
         torch.manual_seed(seed)
         P, W = train.params, train.w
         p_mean, p_std = P.mean(0), P.std(0) + 1e-9
@@ -91,9 +91,9 @@ class WarmStartModel:
             _, _, vt = np.linalg.svd(Z, full_matrices=False)
             k = min(n_components, len(P) - 1, vt.shape[0])
             basis = vt[:k]
-        else:  # the direct MLP: every entry of the standardized decision vector
-            k, basis = Z.shape[1], np.eye(Z.shape[1])
-        C = Z @ basis.T
+        else:  # the direct MLP: every entry of the standardized decision vector (no basis stored)
+            k, basis = Z.shape[1], np.zeros((0, Z.shape[1]))
+        C = Z @ basis.T if len(basis) else Z
         c_std = C.std(0) + 1e-9
         stats = {"p_mean": p_mean, "p_std": p_std, "w_mean": w_mean, "w_std": w_std, "basis": basis, "c_std": c_std}
         # the multiplier memory: the training samples' parameters and multipliers [lam_g, lam_x]
@@ -135,7 +135,8 @@ class WarmStartModel:
     # -- use ------------------------------------------------------------------------------------
     def _decode(self, coeff: np.ndarray) -> np.ndarray:
         s = self.stats
-        return (coeff * s["c_std"]) @ s["basis"] * s["w_std"] + s["w_mean"]
+        z = coeff * s["c_std"]
+        return (z @ s["basis"] if len(s["basis"]) else z) * s["w_std"] + s["w_mean"]
 
     def predict_batch(self, params: np.ndarray) -> np.ndarray:
         s = self.stats
@@ -180,6 +181,8 @@ class WarmStartModel:
             return float("nan")
         s = self.stats
         if pca_only:
+            if not len(s["basis"]):
+                return 0.0  # the direct MLP: no projection
             Z = (val.w - s["w_mean"]) / s["w_std"]
             pred = (Z @ s["basis"].T) @ s["basis"] * s["w_std"] + s["w_mean"]
         else:
@@ -195,7 +198,7 @@ class WarmStartModel:
             "stats": {k: torch.tensor(v) for k, v in self.stats.items()},
             "state_dict": self.net.state_dict(),
             "n_in": int(self.stats["p_mean"].shape[0]),
-            "n_out": int(self.stats["basis"].shape[0]),
+            "n_out": int(len(self.stats["basis"]) or self.stats["w_mean"].size),
             "hidden": int(self.meta.get("hidden", 64)),
             "meta": self.meta,
         }

@@ -38,10 +38,12 @@ def force_rate(nlp):
 def _wheel_nodes(nlp, i: int, contact_only: bool = False):
     """(node index, base position, base Euler angles, base velocity) at every node of wheel i's
     motion spline: each polynomial's start (at a symbolic time, within its window) and the
-    spline's last node (at the fixed final time T)."""
-    out = []
+    spline's last node (at the fixed final time T). With `contact_only`, the nodes on the ground:
+    those of the contact phases, their lift-off nodes (the first of the next swing) included."""
+    out, contact = [], nlp.wheels[i].contact
     for poly in nlp.motion_polys(i):
-        if contact_only and not nlp.wheels[i].contact[poly.phase]:
+        lift_off = poly.index == 0 and poly.phase > 0 and contact[poly.phase - 1]
+        if contact_only and not (contact[poly.phase] or lift_off):
             continue
         window = nlp.time_window(i, poly.phase, poly.f0, poly.f0)
         pos, eul, vel = nlp.base_pose_at(poly.start, window, with_velocity=True)
@@ -67,10 +69,13 @@ def wheel_speed(nlp):
 
 
 def wheel_offset(nlp):
-    """Mean squared offset [m^2] of the wheels' contact nodes in contact phases from their
-    nominal positions under the hips (base frame). Nothing else fixes where along its rolling
-    direction, within the kinematic box, a wheel rolls: without it (and `force_norm`) a 1 mm change
-    of the goal moved planned wheels by up to 3.6 cm (`benchmarks/to_uniqueness.py`)."""
+    """Mean squared offset [m^2] of the wheels' nodes on the ground (contact phases and their
+    lift-off nodes) from their nominal positions under the hips (base frame). Nothing else fixes
+    where along its rolling direction, within the kinematic box, a wheel rolls: without it (and
+    `force_norm`) a 1 mm change of the goal moved planned wheels by up to 3.6 cm
+    (`benchmarks/to_uniqueness.py`). Without the lift-off nodes, re-solving a trot from its own
+    solution moved a lift-off node by up to 15 cm at an equal cost (4 validation members of the
+    trot family; with them, 1.8 cm at most, at a mid-swing node)."""
     total, count = 0, 0
     for i in range(len(LEGS)):
         P = nlp.motion[i][0]

@@ -289,6 +289,20 @@ class NlpFormulation:
                 )
             )
 
+    @property
+    def goal_indices(self) -> np.ndarray:
+        """Indices in the decision vector of the goal pose: the last base node's position (3) and
+        Euler angles (3), fixed by equal bounds (the goal enters the NLP nowhere else)."""
+        pos, eul = self.layout.blocks["base_pos"], self.layout.blocks["base_euler"]
+        return np.r_[pos.start + pos.size - 3 : pos.start + pos.size, eul.start + eul.size - 3 : eul.start + eul.size]
+
+    def bounds_for_goal(self, goal_pos, goal_euler) -> tuple[np.ndarray, np.ndarray]:
+        """(lbw, ubw) of this NLP with the goal pose replaced: a member of the same family (a
+        scenario that differs only in its goal) without rebuilding the expression graph."""
+        lbw, ubw = self.lbw.copy(), self.ubw.copy()
+        lbw[self.goal_indices] = ubw[self.goal_indices] = np.r_[goal_pos, goal_euler]
+        return lbw, ubw
+
     def _fractions(self, d: float, contact: bool) -> list[float]:
         """Where the polynomials of a phase of initial duration d join, as fractions of it.
 

@@ -115,6 +115,23 @@ def _solver(nlp: NlpFormulation, options: dict) -> ca.Function:
     return _SOLVERS[key]
 
 
+def _options(config: TOConfig, verbose: bool = False) -> dict:
+    return {
+        "ipopt.print_level": 5 if verbose else 0,
+        "print_time": False,
+        "ipopt.max_iter": config.max_iter,
+        "ipopt.max_cpu_time": config.max_cpu_time,
+        "ipopt.tol": config.tol,
+        "ipopt.constr_viol_tol": 1e-6,
+        # a feasibility problem with small regularizing costs: stop once the cost stalls
+        "ipopt.acceptable_tol": 1e-2,
+        "ipopt.acceptable_constr_viol_tol": 1e-6,
+        "ipopt.acceptable_iter": 5,
+        "ipopt.mu_strategy": "adaptive",
+        "ipopt.linear_solver": "mumps",
+    }
+
+
 def plan(
     scenario: Scenario | str,
     robot: RobotParams | None = None,
@@ -162,20 +179,7 @@ def plan(
             )
     w0 = np.clip(w0, nlp.lbw, nlp.ubw)
 
-    options = {
-        "ipopt.print_level": 5 if verbose else 0,
-        "print_time": False,
-        "ipopt.max_iter": config.max_iter,
-        "ipopt.max_cpu_time": config.max_cpu_time,
-        "ipopt.tol": config.tol,
-        "ipopt.constr_viol_tol": 1e-6,
-        # a feasibility problem with small regularizing costs: stop once the cost stalls
-        "ipopt.acceptable_tol": 1e-2,
-        "ipopt.acceptable_constr_viol_tol": 1e-6,
-        "ipopt.acceptable_iter": 5,
-        "ipopt.mu_strategy": "adaptive",
-        "ipopt.linear_solver": "mumps",
-    }
+    options = _options(config, verbose)
     duals = {}
     if multipliers is not None:
         if not isinstance(initial_guess, np.ndarray):
@@ -281,3 +285,67 @@ def to_trajectory(
         s["contact"],
         meta,
     )
+
+
+GOAL_PARAMS = ("goal_x", "goal_y", "goal_yaw")
+
+
+def goal_sensitivity(
+    result: TOResult, scenario: Scenario, robot: RobotParams | None = None, step: float = 1e-3, tol: float = 1e-9
+) -> dict[str, np.ndarray]:
+    """The derivatives of the solution and its multipliers with respect to the goal
+    (`GOAL_PARAMS`: x [m], y [m], yaw [rad]), for a first-order (tangential) prediction of the
+    solution of a nearby goal.
+
+    By central differences (`step` in m and rad) of IPOPT re-solves warm-started from the
+    solution at tolerance `tol`, with the goal moved through the NLP's bounds
+    (`NlpFormulation.bounds_for_goal`; the graph and IPOPT's setup are shared). Not the KKT
+    system's sensitivity: IPOPT's multipliers of inactive inequalities are small but never zero, so
+    the active set is a threshold guess; casadi's nlpsol derivatives count every constraint with a
+    nonzero multiplier as active (on a two-variable example with an inactive constraint they give
+    (0.5, -0.5) instead of (1, 0)). Six re-solves of 4-6 iterations each: ~2 s for a drive member.
+
+    Returns {"w": (nw, 3), "lam_g": (ng, 3), "lam_x": (nw, 3), "iterations": (6,)}. Raises
+    `PlanningError` when a re-solve fails.
+    """
+    robot = robot or default_robot_params()
+    nlp = result.nlp
+    options = {
+        **_options(nlp.config),
+        **WARM_START_OPTIONS,
+        "ipopt.tol": tol,
+        "ipopt.constr_viol_tol": tol,
+        "ipopt.acceptable_iter": 0,  # no early stop on the acceptable level
+    }
+    solver = _solver(nlp, options)
+
+    def solve(x0, lam_g0, lam_x0, goal_xy, goal_yaw):
+        member = dataclasses.replace(scenario, goal_xy=tuple(goal_xy), goal_yaw=float(goal_yaw))
+        lbw, ubw = nlp.bounds_for_goal(*member.goal_pose(robot))
+        sol = solver(x0=x0, lam_g0=lam_g0, lam_x0=lam_x0, lbx=lbw, ubx=ubw, lbg=nlp.lbg, ubg=nlp.ubg)
+        st = solver.stats()
+        if not st["success"]:
+            raise PlanningError(
+                f"goal sensitivity of {scenario.name}: a re-solve at goal {goal_xy}, yaw {goal_yaw:.4f} ended "
+                f"{st['return_status']}",
+                status=st["return_status"],
+                last_iterate=np.asarray(sol["x"]).ravel(),
+                stats={"iterations": int(st["iter_count"])},
+            )
+        return [np.asarray(sol[k]).ravel() for k in ("x", "lam_g", "lam_x")], int(st["iter_count"])
+
+    p0 = np.array([*scenario.goal_xy, scenario.goal_yaw], float)
+    centre, _ = solve(result.w, result.lam_g, result.lam_x, p0[:2], p0[2])
+    columns, iterations = [], []
+    for k in range(len(GOAL_PARAMS)):
+        ends = []
+        for sign in (1.0, -1.0):
+            p = p0.copy()
+            p[k] += sign * step
+            z, it = solve(*centre, p[:2], p[2])
+            ends.append(z)
+            iterations.append(it)
+        columns.append([(a - b) / (2 * step) for a, b in zip(*ends, strict=True)])
+    out = {name: np.stack([c[m] for c in columns], axis=1) for m, name in enumerate(("w", "lam_g", "lam_x"))}
+    out["iterations"] = np.array(iterations)
+    return out

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ import pytest
 from planners.to.feasibility import DEFAULT_TOLERANCES, feasibility_report, passes
 from planners.to.formulation import ALL_CONSTRAINTS, NlpFormulation, TOConfig
 from planners.to.initialization import heuristic_guess
-from planners.to.solver import plan
+from planners.to.solver import goal_sensitivity, plan
 from wl_envs.errors import ConfigError, PlanningError
 from wl_envs.gaits import ContactSchedule
 from wl_envs.scenarios import make_scenario
@@ -89,6 +91,33 @@ def test_primal_dual_warm_start(short_drive):
         plan(scenario, initial_guess=w, multipliers=(lam[0][:3], lam[1]))
     with pytest.raises(ConfigError, match="need a decision vector"):
         plan(scenario, multipliers=lam)
+
+
+def test_the_optimum_is_unique(short_trot):
+    """Re-solved from its own decision vector (IPOPT re-centres it), the trot comes back to the
+    same plan: no wheel node moves along a direction the costs leave free (before the lift-off
+    nodes entered `wheel_offset` a lift-off node moved by up to 15 cm at an equal cost)."""
+    again = plan(short_trot.nlp.scenario, initial_guess=short_trot.w)
+    for leg in ("LF", "RF", "LH", "RH"):
+        block = short_trot.nlp.layout.blocks[f"{leg}_pos"]
+        assert np.abs(again.w[block.slice] - short_trot.w[block.slice]).max() <= 0.01
+
+
+def test_goal_sensitivity_predicts_a_nearby_solution(short_trot):
+    """The first-order prediction w + dw/dp dp of the solution for a goal moved by dp (4 mm,
+    -3 mm, 5 mrad) is much closer to that solution than w itself."""
+    scenario = short_trot.nlp.scenario
+    sens = goal_sensitivity(short_trot, scenario)
+    assert sens["w"].shape == (short_trot.w.size, 3) and sens["lam_g"].shape == (short_trot.lam_g.size, 3)
+    assert np.abs(sens["w"][short_trot.nlp.goal_indices[[0, 1, 5]]] - np.eye(3)).max() <= 1e-6  # the goal's own
+    dp = np.array([0.004, -0.003, 0.005])
+    moved = dataclasses.replace(
+        scenario, goal_xy=(scenario.goal_xy[0] + dp[0], scenario.goal_xy[1] + dp[1]), goal_yaw=scenario.goal_yaw + dp[2]
+    )
+    exact = plan(moved, initial_guess=short_trot.w, multipliers=(short_trot.lam_g, short_trot.lam_x)).w
+    zeroth = np.abs(exact - short_trot.w).max()
+    first = np.abs(exact - (short_trot.w + sens["w"] @ dp)).max()
+    assert zeroth >= 1e-3 and first <= 0.2 * zeroth
 
 
 def test_constraint_jacobians_match_finite_differences(params):
