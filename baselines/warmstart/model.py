@@ -1,8 +1,9 @@
 """The warm-start model: scenario parameters -> TO decision vector and multipliers.
 
-The decision vector: the family's solutions, standardized per entry, projected on their first
-`n_components` principal directions (PCA by SVD of the training set); an MLP maps the
-standardized parameters to those coefficients, and the full vector is rebuilt from them.
+The decision vector: an MLP (2 x 128 tanh) maps the standardized parameters to every entry of
+the standardized decision vector (``n_components=0``, the default); with ``n_components=k`` it
+maps them to the first k principal directions of the training set's standardized solutions
+(PCA by SVD) and the full vector is rebuilt from those.
 
 The multipliers (IPOPT's primal-dual warm start needs them: from a primal guess alone IPOPT
 re-centres and gains little, `benchmarks/warmstart_limits.py`): interpolated between the
@@ -11,20 +12,23 @@ from a memory of the training set's multipliers kept in the checkpoint.
 
 Chosen by measurement on the validation split (`benchmarks/warmstart_selection.py`,
 `results/warmstart_selection_*.json`; 10 members per family, 80 training solves, median IPOPT
-iterations, drive / trot): heuristic 31 / 29.5; this model 9 / 12; the same decision vector with
-the nearest sample's multipliers only 10.5 / 13; a direct MLP (no PCA, `wl-warmstart train
---components 0`) with these multipliers 10 / 13.5; the nearest sample's own decision vector and
-multipliers 13.5 / 12.5; the decision vector alone 22 / 25.5. Trained on 160 drive solves instead
-of 80 (same settings) the model needed 12.5, not fewer. An exploratory second PCA-8 head for the
-multipliers did worse (11.5 / 13, not kept): PCA blurs their sparse active-set pattern.
-Validation loss of the decision vector (standardized MSE): 0.15 drive / 0.11 trot with PCA-8 and
-128 units (PCA floor 0.05 / 0.08), 0.12 / 0.11 direct.
+iterations, drive / trot): heuristic 31 / 23.5; this model 10 / 5.5; the same decision vector with
+the nearest sample's multipliers only 12 / 6; PCA-8 instead of the direct MLP 9 / 8.5 (over both
+families 20 members: direct 7.5 median, 7.7 mean, 17 worst; PCA-8 8.5, 9.7, 22 -- the PCA-8 model
+was the choice before the lift-off nodes entered the TO's `wheel_offset` cost); the nearest
+sample's own decision vector and multipliers 13.5 / 7.5, moved to first order along its
+derivatives (`tangent`) 11.5 / 7; the decision vector alone 17.5 / 13. Exploratory, not kept (not
+in results/): a Sobolev loss on the stored derivatives (weight 0.1 / 1) gave 9 / 11.5 median
+iterations on the drive members against 10 for this model; IPOPT's mu_init 1e-5 or 1e-3 gave the
+same iterations as 1e-4, the monotone barrier update and bound pushes of 1e-4 more.
+Validation loss of the decision vector (standardized MSE): 0.118 drive / 0.102 trot direct,
+0.148 / 0.088 with PCA-8.
 
-The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis,
-the multiplier memory (float32) and metadata (family, parameter ranges, layout size, dataset
-size, validation loss, versions). `WarmStartModel.predict` returns None for non-finite output
-or parameters outside the family's ranges (out of distribution): callers fall back to the
-heuristic initialization, flagged.
+The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis
+(none for the direct MLP), the multiplier memory (float32) and metadata (family, parameter
+ranges, layout size, dataset size, validation loss, versions); 2.3 MB per family.
+`WarmStartModel.predict` returns None for non-finite output or parameters outside the family's
+ranges (out of distribution): callers fall back to the heuristic initialization, flagged.
 """
 
 from __future__ import annotations
