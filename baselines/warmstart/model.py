@@ -17,7 +17,8 @@ the nearest sample's multipliers only 12 / 6; PCA-8 instead of the direct MLP 9 
 families 20 members: direct 7.5 median, 7.7 mean, 17 worst; PCA-8 8.5, 9.7, 22 -- the PCA-8 model
 was the choice before the lift-off nodes entered the TO's `wheel_offset` cost); the nearest
 sample's own decision vector and multipliers 13.5 / 7.5, moved to first order along its
-derivatives (`tangent`) 11.5 / 7; the decision vector alone 17.5 / 13. Exploratory, not kept (not
+derivatives (`tangent`) 11.5 / 7; the decision vector alone 17.5 / 13; this model trained on 160
+drive solves instead of 80: 9.5 (`--dense`). Exploratory, not kept (not
 in results/): a Sobolev loss on the stored derivatives (weight 0.1 / 1) gave 9 / 11.5 median
 iterations on the drive members against 10 for this model; IPOPT's mu_init 1e-5 or 1e-3 gave the
 same iterations as 1e-4, the monotone barrier update and bound pushes of 1e-4 more.
