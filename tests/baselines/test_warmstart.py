@@ -46,6 +46,10 @@ def test_trains_below_its_initial_validation_loss(tiny):
     _, data, _, history = tiny
     assert len(data.part("train")) == 6
     assert data.lam_g.shape == (len(data), data.lam_g.shape[1]) and data.lam_x.shape == data.w.shape
+    # the stored derivatives with respect to (goal x, y, yaw): each column holds the goal entry's own, 1
+    assert data.sensitivity_ok.all() and data.dw_dp.shape == (*data.w.shape, 3)
+    assert data.dlam_g_dp.shape == (*data.lam_g.shape, 3)
+    assert all(np.isclose(data.dw_dp[:, :, k], 1.0, atol=1e-4).any(axis=1).all() for k in range(3))
     assert history["val_loss"] < history["val_loss_init"]
     assert history["train_loss"][-1][1] < 0.1 * history["train_loss"][0][1]
 
