@@ -25,16 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.warmstart.dataset import Dataset, load
+from baselines.warmstart.dataset import load
 from baselines.warmstart.evaluate import nearest, tangent
 from baselines.warmstart.families import family
 from baselines.warmstart.model import WarmStartModel
 from planners.to.solver import plan
-
-
-def _first(data: Dataset, n: int) -> Dataset:
-    keep = data.index < n
-    return Dataset(data.family, *(getattr(data, k)[keep] for k in data._arrays()))
 
 
 def main(argv=None) -> int:
@@ -47,13 +42,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     fam = family(args.family)
     full = load(args.family, args.data)
-    data = _first(full, args.n)
+    data = full.subset(full.index < args.n)
     train, val = data.part("train"), data.part("val")
     model, _ = WarmStartModel.fit(train, val)
     pca, _ = WarmStartModel.fit(train, val, n_components=8)
     dense = None
     if args.dense:
-        big = _first(full, 2 * args.n)
+        big = full.subset(full.index < 2 * args.n)
         dense, _ = WarmStartModel.fit(big.part("train"), val)
     rows = []
     for j, params in enumerate(val.params):

@@ -24,6 +24,9 @@ from wl_envs.errors import ConfigError, PlanningError
 from wl_envs.files import atomic_savez
 from wl_envs.trajectory import ARRAY_SHAPES
 
+# stored derivative -> the key of `planners.to.solver.goal_sensitivity`'s result
+SENSITIVITY_KEYS = {"dw_dp": "w", "dlam_g_dp": "lam_g", "dlam_x_dp": "lam_x"}
+
 
 def solve_sample(index: int, family_name: str, out: str) -> dict:
     """Solve sample `index` of the family from the heuristic initialization and store it."""
@@ -41,12 +44,12 @@ def solve_sample(index: int, family_name: str, out: str) -> dict:
         arrays = {f"traj_{k}": getattr(traj, k) for k in ARRAY_SHAPES}
         arrays.update(lam_g=result.lam_g, lam_x=result.lam_x, sensitivity_ok=True)
         try:
-            sens = goal_sensitivity(result, scenario)
+            sens = goal_sensitivity(result)
         except PlanningError:
             zero = np.zeros((result.w.size, 3))
             sens = {"w": zero, "lam_g": np.zeros((result.lam_g.size, 3)), "lam_x": zero}
             arrays["sensitivity_ok"] = False
-        arrays.update({f"d{k}_dp": sens[k].astype(np.float32) for k in ("w", "lam_g", "lam_x")})
+        arrays.update({key: sens[name].astype(np.float32) for key, name in SENSITIVITY_KEYS.items()})
     except PlanningError as e:
         w, stats, arrays = e.last_iterate, e.stats, {"lam_g": np.zeros(0), "lam_x": np.zeros(0)}
     atomic_savez(
@@ -99,9 +102,12 @@ class Dataset:
     def _arrays(self) -> list[str]:
         return [f.name for f in fields(self) if f.name != "family"]
 
+    def subset(self, mask: np.ndarray) -> Dataset:
+        """The samples where `mask` (n,) is True."""
+        return Dataset(self.family, *(getattr(self, k)[mask] for k in self._arrays()))
+
     def part(self, name: str) -> Dataset:
-        m = self.split == name
-        return Dataset(self.family, *(getattr(self, k)[m] for k in self._arrays()))
+        return self.subset(self.split == name)
 
     def __len__(self) -> int:
         return len(self.index)
@@ -110,9 +116,6 @@ class Dataset:
     def concat(*parts: Dataset) -> Dataset:
         keys = parts[0]._arrays()
         return Dataset(parts[0].family, *(np.concatenate([getattr(p, k) for p in parts]) for k in keys))
-
-
-SENSITIVITY_KEYS = ("dw_dp", "dlam_g_dp", "dlam_x_dp")
 
 
 def load(family_name: str, root: Path) -> Dataset:

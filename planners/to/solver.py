@@ -290,9 +290,7 @@ def to_trajectory(
 GOAL_PARAMS = ("goal_x", "goal_y", "goal_yaw")
 
 
-def goal_sensitivity(
-    result: TOResult, scenario: Scenario, robot: RobotParams | None = None, step: float = 1e-3, tol: float = 1e-9
-) -> dict[str, np.ndarray]:
+def goal_sensitivity(result: TOResult, step: float = 1e-3, tol: float = 1e-9) -> dict[str, np.ndarray]:
     """The derivatives of the solution and its multipliers with respect to the goal
     (`GOAL_PARAMS`: x [m], y [m], yaw [rad]), for a first-order (tangential) prediction of the
     solution of a nearby goal.
@@ -303,13 +301,15 @@ def goal_sensitivity(
     system's sensitivity: IPOPT's multipliers of inactive inequalities are small but never zero, so
     the active set is a threshold guess; casadi's nlpsol derivatives count every constraint with a
     nonzero multiplier as active (on a two-variable example with an inactive constraint they give
-    (0.5, -0.5) instead of (1, 0)). Six re-solves of 4-6 iterations each: ~2 s for a drive member.
+    (0.5, -0.5) instead of (1, 0)). A re-solve at the goal itself, then six around it of 4-6
+    iterations each: ~2 s for a drive member. The scenario and robot are the plan's own
+    (`result.nlp`).
 
     Returns {"w": (nw, 3), "lam_g": (ng, 3), "lam_x": (nw, 3), "iterations": (6,)}. Raises
     `PlanningError` when a re-solve fails.
     """
-    robot = robot or default_robot_params()
     nlp = result.nlp
+    scenario, robot = nlp.scenario, nlp.robot
     options = {
         **_options(nlp.config),
         **WARM_START_OPTIONS,

@@ -107,7 +107,7 @@ def test_goal_sensitivity_predicts_a_nearby_solution(short_trot):
     """The first-order prediction w + dw/dp dp of the solution for a goal moved by dp (4 mm,
     -3 mm, 5 mrad) is much closer to that solution than w itself."""
     scenario = short_trot.nlp.scenario
-    sens = goal_sensitivity(short_trot, scenario)
+    sens = goal_sensitivity(short_trot)
     assert sens["w"].shape == (short_trot.w.size, 3) and sens["lam_g"].shape == (short_trot.lam_g.size, 3)
     assert np.abs(sens["w"][short_trot.nlp.goal_indices[[0, 1, 5]]] - np.eye(3)).max() <= 1e-6  # the goal's own
     dp = np.array([0.004, -0.003, 0.005])
