@@ -95,12 +95,13 @@ def test_primal_dual_warm_start(short_drive):
 
 def test_the_optimum_is_unique(short_trot):
     """Re-solved from its own decision vector (IPOPT re-centres it), the trot comes back to the
-    same plan: no wheel node moves along a direction the costs leave free (before the lift-off
-    nodes entered `wheel_offset` a lift-off node moved by up to 15 cm at an equal cost)."""
+    same plan: no wheel node moves along a direction the costs leave free. Measured: 0.24 mm; with
+    the lift-off nodes left out of `wheel_offset`, 4.1 mm here (and up to 15 cm on trot-family
+    members), at an equal cost."""
     again = plan(short_trot.nlp.scenario, initial_guess=short_trot.w)
     for leg in ("LF", "RF", "LH", "RH"):
         block = short_trot.nlp.layout.blocks[f"{leg}_pos"]
-        assert np.abs(again.w[block.slice] - short_trot.w[block.slice]).max() <= 0.01
+        assert np.abs(again.w[block.slice] - short_trot.w[block.slice]).max() <= 1e-3
 
 
 def test_goal_sensitivity_predicts_a_nearby_solution(short_trot):
