@@ -1,6 +1,6 @@
 """`wl-warmstart generate | train | eval`: the learned TO warm-start, end to end.
 
-wl-warmstart generate --family trot --n 100 --data runs/warmstart     # TO solves, resumable
+wl-warmstart generate --family trot --n 200 --data runs/warmstart     # TO solves, resumable
 wl-warmstart train --family trot --data runs/warmstart --out trot.pt  # MLP, prints losses
 wl-warmstart eval --family trot --data runs/warmstart --checkpoint trot.pt --out results
 """
@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     common.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     common.add_argument("--backend", choices=BACKENDS, default="process")
     g = sub.add_parser("generate", parents=[common], help="solve the TO of N randomized members per family")
-    g.add_argument("--n", type=int, default=100, help="samples per family (10%% test, 10%% validation)")
+    g.add_argument("--n", type=int, default=200, help="samples per family (10%% test, 10%% validation)")
     t = sub.add_parser("train", parents=[common], help="fit the model; --out is a file (one family) or a folder")
     t.add_argument("--out", type=Path, default=None, help="checkpoint path or folder (default: the shipped ones)")
     t.add_argument("--components", type=int, default=0, help="PCA components (default 0: the direct MLP)")
