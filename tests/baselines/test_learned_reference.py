@@ -38,7 +38,7 @@ def test_tracked_in_mujoco_without_a_solve():
     env = gym.make("wl_envs/Drive-v0")
     _, terminated, info = rollout(env, LearnedReferencePolicy(env))
     assert not terminated and info["is_success"]
-    # scored against the TO reference; wl-bench measured 0.013 m (results/tracking_table.md)
+    # scored against the TO reference; wl-bench measured 0.017 m (results/tracking_table.md)
     assert env.unwrapped.tracking_errors().position_m <= 0.03
 
 
