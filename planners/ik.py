@@ -1,13 +1,16 @@
 """Inverse kinematics (thesis §3.1.1): a Trajectory's base pose and wheel contact points -> joint
-positions and velocities on its 50 Hz grid.
+positions and velocities on its 50 Hz grid (`solve_ik`), or on any grid of samples
+(`solve_ik_samples`: a TO solution on the 0.01 s grid).
 
 Per sample and leg, from the previous sample's solution (the default posture at the first):
 Gauss-Newton on the wheel-centre position with the leg's 3x3 Jacobian (pinocchio), a
 backtracking line search on the step size, and the step projected onto the joint limits, until
 the centre is within `tol`. The desired centre is the contact point plus r times the planner's
 terrain normal. Joint velocities solve J_leg dq = v_centre - J_base v_base; the wheels' spin rate
-is the rolling speed over the radius (v_centre . t / r, t the rolling direction), its angle the
-integral of that rate. A wheel out of reach raises `IKError` naming the leg and the time.
+is the rolling speed over the radius (v_centre . t / r, t the rolling direction; in swing the
+base's speed along it), its angle the integral of that rate. A wheel out of reach raises
+`IKError` naming the leg and the time. `joint_speeds` reports the largest |q_dot| per joint class
+against the robot's limits (`RobotParams.joint_velocity_limit`, `wheel_velocity_limit`).
 """
 
 from __future__ import annotations
@@ -46,6 +49,46 @@ class JointTrajectory:
     dq: np.ndarray
     residual: np.ndarray
     joint_names: tuple[str, ...] = JOINT_NAMES
+
+
+_SAMPLE_KEYS = ("base_pos", "base_vel", "base_euler", "base_euler_rate", "wheel_pos", "wheel_vel", "contact")
+
+
+@dataclass
+class _Samples:
+    t: np.ndarray
+    base_pos: np.ndarray
+    base_vel: np.ndarray
+    base_euler: np.ndarray
+    base_euler_rate: np.ndarray
+    wheel_pos: np.ndarray
+    wheel_vel: np.ndarray
+    contact: np.ndarray
+
+
+JOINT_CLASSES = ("HAA", "HFE", "KFE", "WHEEL")
+
+
+def joint_speeds(joints: JointTrajectory, robot_params: RobotParams) -> dict[str, float]:
+    """The largest |q_dot| of each joint class over the four legs [rad/s] (`JOINT_CLASSES`), the
+    leg joints' and the wheels' largest (``leg``, ``wheel``), the leg angles' largest rate between
+    samples (``leg_angle_rate``, |dq / dt|), the limits, and by how much they are exceeded
+    (``leg_over``: by the larger of ``leg`` and ``leg_angle_rate``; ``wheel_over``; 0 within
+    them)."""
+    dq = np.abs(joints.dq)
+    out = {name: float(dq[:, k::4].max()) for k, name in enumerate(JOINT_CLASSES)}
+    out["leg"] = max(out[name] for name in JOINT_CLASSES[:3])
+    # the joint angles' own rate between samples: J^-1 v neglects the normal's turning, and the
+    # angles can jump where the targets do
+    legs = np.flatnonzero(np.array([j.split("_")[1] != "WHEEL" for j in joints.joint_names]))
+    steps = np.diff(joints.t)[:, None]
+    out["leg_angle_rate"] = float(np.abs(np.diff(joints.q[:, legs], axis=0) / steps).max(initial=0.0))
+    out["wheel"] = out["WHEEL"]
+    out["leg_limit"] = robot_params.joint_velocity_limit
+    out["wheel_limit"] = robot_params.wheel_velocity_limit
+    out["leg_over"] = max(0.0, out["leg"] - out["leg_limit"], out["leg_angle_rate"] - out["leg_limit"])
+    out["wheel_over"] = max(0.0, out["wheel"] - out["wheel_limit"])
+    return out
 
 
 def _leg_columns(robot: PinRobot, leg: str) -> np.ndarray:
@@ -117,6 +160,16 @@ def solve_ik(
     trajectory: Trajectory, robot_params: RobotParams, terrain: Terrain, tol: float = 1e-4, max_iter: int = 50
 ) -> JointTrajectory:
     """Joint positions and velocities that put the wheels on `trajectory`'s contact points."""
+    return solve_ik_samples(trajectory.t, vars(trajectory), robot_params, terrain, tol, max_iter)
+
+
+def solve_ik_samples(
+    t: np.ndarray, sample, robot_params: RobotParams, terrain: Terrain, tol: float = 1e-4, max_iter: int = 50
+) -> JointTrajectory:
+    """`solve_ik` on any increasing time grid `t` [s]: `sample` maps base_pos, base_vel,
+    base_euler, base_euler_rate (N, 3), wheel_pos, wheel_vel (N, 4, 3) and contact (N, 4) to
+    their values at `t` (a `TOResult.sample`, for one, on the 0.01 s grid)."""
+    trajectory = _Samples(np.asarray(t, float), *(np.asarray(sample[k]) for k in _SAMPLE_KEYS))
     robot = PinRobot.from_params(robot_params)
     model = robot.model
     n = len(trajectory.t)

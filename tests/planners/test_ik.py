@@ -60,3 +60,25 @@ def test_out_of_reach_fails_loudly(params):
     bad = dataclasses.replace(ref, wheel_pos=far)
     with pytest.raises(IKError, match=r"wheel LF cannot reach its target at t = 0\.60 s"):
         solve_ik(bad, params, env.terrain)
+
+
+def test_ik_on_any_grid_and_the_joint_speed_report(params):
+    """`solve_ik_samples` on a trajectory's own samples is `solve_ik`; `joint_speeds` reports
+    the largest |q_dot| per joint class and by how much the limits are exceeded."""
+    from planners.ik import joint_speeds, solve_ik_samples
+
+    env = gym.make("wl_envs/TrotForward-v0").unwrapped
+    ref = env.reference
+    joints = solve_ik(ref, params, env.terrain)
+    again = solve_ik_samples(ref.t, vars(ref), params, env.terrain)
+    np.testing.assert_array_equal(again.q, joints.q)
+    np.testing.assert_array_equal(again.dq, joints.dq)
+    top = joint_speeds(joints, params)
+    assert top["KFE"] == np.abs(joints.dq[:, [2, 6, 10, 14]]).max()
+    assert top["wheel"] == np.abs(joints.dq[:, WHEEL_JOINT_SLOTS]).max()
+    assert top["leg"] == np.abs(joints.dq[:, LEG_JOINT_SLOTS]).max()
+    rate = np.abs(np.diff(joints.q[:, LEG_JOINT_SLOTS], axis=0)).max() / 0.02
+    assert top["leg_angle_rate"] == pytest.approx(rate, rel=1e-6)
+    slow = dataclasses.replace(params, joint_velocity_limit=0.5 * top["leg"], wheel_velocity_limit=0.5 * top["wheel"])
+    over = joint_speeds(joints, slow)
+    assert over["leg_over"] >= 0.5 * top["leg"] and over["wheel_over"] == pytest.approx(0.5 * top["wheel"])
