@@ -6,7 +6,8 @@ Per sample and leg, from the previous sample's solution (the default posture at 
 Gauss-Newton on the wheel-centre position with the leg's 3x3 Jacobian (pinocchio), a
 backtracking line search on the step size, and the step projected onto the joint limits, until
 the centre is within `tol`. The desired centre is the contact point plus r times the planner's
-terrain normal. Joint velocities solve J_leg dq = v_centre - J_base v_base; the wheels' spin rate
+terrain normal in contact, and in a swing r along the lift-off normal turning into the
+touch-down normal (`wheel_normals`). Joint velocities solve J_leg dq = v_centre - J_base v_base; the wheels' spin rate
 is the rolling speed over the radius (v_centre . t / r, t the rolling direction; in swing the
 base's speed along it), its angle the integral of that rate. A wheel out of reach raises
 `IKError` naming the leg and the time. `joint_speeds` reports the largest |q_dot| per joint class
@@ -67,6 +68,34 @@ class _Samples:
 
 
 JOINT_CLASSES = ("HAA", "HFE", "KFE", "WHEEL")
+
+
+def wheel_normals(t: np.ndarray, wheel_pos: np.ndarray, contact: np.ndarray, terrain: Terrain) -> np.ndarray:
+    """The direction from each contact point to its wheel centre: the terrain normal under a
+    wheel in contact; in a swing, the lift-off sample's normal turning into the touch-down
+    sample's, normalized linear in time (the terrain under a swinging wheel does not touch it:
+    over the Gap's walls and the stair's edge its normal turns by up to 90 degrees within a few
+    cm, which moved the centre targets by up to r and the joint angles at up to 47 rad/s).
+    Shapes: t (N,), wheel_pos (N, 4, 3), contact (N, 4); returns (N, 4, 3)."""
+    normals = np.array(terrain.normal_smooth(wheel_pos[..., 0], wheel_pos[..., 1]), dtype=float)
+    n = len(t)
+    for k in range(wheel_pos.shape[1]):
+        swing = ~np.asarray(contact[:, k], bool)
+        starts = np.flatnonzero(swing & ~np.r_[False, swing[:-1]])
+        ends = np.flatnonzero(swing & ~np.r_[swing[1:], False]) + 1  # first sample after the swing
+        for a, b in zip(starts, ends, strict=True):
+            lift = normals[a - 1, k] if a > 0 else None
+            touch = normals[b, k] if b < n else None
+            if lift is None and touch is None:
+                normals[a:b, k] = (0.0, 0.0, 1.0)
+                continue
+            lift = touch if lift is None else lift
+            touch = lift if touch is None else touch
+            t0, t1 = t[a - 1] if a > 0 else t[a], t[b] if b < n else t[b - 1]
+            s = np.clip((t[a:b] - t0) / max(t1 - t0, 1e-12), 0.0, 1.0)[:, None]
+            blend = (1 - s) * lift + s * touch
+            normals[a:b, k] = blend / np.linalg.norm(blend, axis=-1, keepdims=True)
+    return normals
 
 
 def joint_speeds(joints: JointTrajectory, robot_params: RobotParams) -> dict[str, float]:
@@ -174,7 +203,7 @@ def solve_ik_samples(
     model = robot.model
     n = len(trajectory.t)
     r = robot_params.wheel_radius
-    normals = terrain.normal_smooth(trajectory.wheel_pos[..., 0], trajectory.wheel_pos[..., 1])
+    normals = wheel_normals(trajectory.t, trajectory.wheel_pos, trajectory.contact, terrain)
     centres = trajectory.wheel_pos + r * normals
     R = euler_to_matrix(trajectory.base_euler)
     omega_W = euler_rate_to_angular_velocity(trajectory.base_euler, trajectory.base_euler_rate)

@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 import wl_envs
-from planners.ik import IKError, solve_ik
+from planners.ik import IKError, solve_ik, wheel_normals
 from wl_envs.robot.indices import LEG_JOINT_SLOTS, WHEEL_JOINT_SLOTS
 from wl_envs.robot.params import LEGS
 from wl_envs.robot.pin_model import PinRobot
@@ -23,7 +23,7 @@ def test_forward_kinematics_of_the_solution_meets_the_targets(name, params):
     ref = env.reference
     joints = solve_ik(ref, params, env.terrain)
     robot = PinRobot.from_params(params)
-    normals = env.terrain.normal_smooth(ref.wheel_pos[..., 0], ref.wheel_pos[..., 1])
+    normals = wheel_normals(ref.t, ref.wheel_pos, ref.contact, env.terrain)
     worst = 0.0
     for i in range(len(ref.t)):
         q = pin.neutral(robot.model)
@@ -82,3 +82,21 @@ def test_ik_on_any_grid_and_the_joint_speed_report(params):
     slow = dataclasses.replace(params, joint_velocity_limit=0.5 * top["leg"], wheel_velocity_limit=0.5 * top["wheel"])
     over = joint_speeds(joints, slow)
     assert over["leg_over"] >= 0.5 * top["leg"] and over["wheel_over"] == pytest.approx(0.5 * top["wheel"])
+
+
+def test_a_swinging_wheel_centre_follows_no_terrain_edge(params):
+    """Over the Gap's walls the terrain normal under a swinging wheel turns by ~90 degrees within
+    a few cm; the IK's centre targets (lift-off normal turning into the touch-down normal) do
+    not, so the joint angles move no faster than their rates say (they moved at 38 rad/s with the
+    normal under the wheel, their rates said 12)."""
+    from planners.ik import joint_speeds
+
+    env = gym.make("wl_envs/Gap-v0").unwrapped
+    ref = env.reference
+    normals = wheel_normals(ref.t, ref.wheel_pos, ref.contact, env.terrain)
+    under = env.terrain.normal_smooth(ref.wheel_pos[..., 0], ref.wheel_pos[..., 1])
+    np.testing.assert_array_equal(normals[ref.contact], under[ref.contact])
+    assert np.abs(under[~ref.contact, 2]).min() < 0.5  # the walls' normals, under the swings
+    assert np.abs(normals[~ref.contact] - [0.0, 0.0, 1.0]).max() < 1e-5  # lift-off, touch-down on flat ground
+    top = joint_speeds(solve_ik(ref, params, env.terrain), params)
+    assert top["leg_angle_rate"] <= 1.1 * top["leg"] + 0.5
