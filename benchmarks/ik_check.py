@@ -1,5 +1,7 @@
 """IK of every scenario's shipped reference: FK residual, and the joint and wheel speeds the
-reference asks for (against the robot's limits). Prints and writes ``results/ik.json``.
+reference asks for (against the robot's limits), on its 50 Hz grid and on the TO's 0.01 s grid
+(the fine-grid check the reference was planned with, `meta["feasibility"]`, which re-solves no
+TO: it reads the plan's own report). Prints and writes ``results/ik.json``.
 Run: ``python benchmarks/ik_check.py``."""
 
 from __future__ import annotations
@@ -9,11 +11,9 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 
 import wl_envs
-from planners.ik import solve_ik
-from wl_envs.robot.indices import LEG_JOINT_SLOTS, WHEEL_JOINT_SLOTS
+from planners.ik import JOINT_CLASSES, joint_speeds, solve_ik
 
 
 def main() -> dict:
@@ -22,14 +22,21 @@ def main() -> dict:
         env = gym.make(f"wl_envs/{name}-v0").unwrapped
         start = time.perf_counter()
         joints = solve_ik(env.reference, env.robot, env.terrain)
+        elapsed = time.perf_counter() - start
+        speeds = joint_speeds(joints, env.robot)
+        fine = env.reference.meta.get("feasibility", {}).get("dt_0.01", {})
         rows[name] = {
             "reference_source": env.reference.source,
             "max_residual_m": float(joints.residual.max()),
-            "ik_time_s": time.perf_counter() - start,
-            "max_leg_joint_speed_rad_s": float(np.abs(joints.dq[:, LEG_JOINT_SLOTS]).max()),
-            "max_wheel_speed_rad_s": float(np.abs(joints.dq[:, WHEEL_JOINT_SLOTS]).max()),
+            "ik_time_s": elapsed,
+            "max_leg_joint_speed_rad_s": speeds["leg"],
+            "max_wheel_speed_rad_s": speeds["wheel"],
+            "max_joint_speed_by_class_rad_s": {k: speeds[k] for k in JOINT_CLASSES},
+            "max_leg_angle_rate_rad_s": speeds["leg_angle_rate"],
             "leg_speed_limit_rad_s": env.robot.joint_velocity_limit,
             "wheel_speed_limit_rad_s": env.robot.wheel_velocity_limit,
+            "within_limits": speeds["leg_over"] == 0.0 and speeds["wheel_over"] == 0.0,
+            "fine_grid_over_limit_rad_s": {k: fine[k] for k in ("leg_joint_speed", "wheel_spin") if k in fine},
         }
         print(name, {k: round(v, 4) if isinstance(v, float) else v for k, v in rows[name].items()})
     out = Path("results")

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from planners.to.splines import hermite, rotation_matrix
+from planners.to.joint_speed import leg_geometry, leg_joint_rates
+from planners.to.splines import euler_rates_matrix, hermite, rotation_matrix
 from wl_envs.constants import GRAVITY_W, STANDARD_GRAVITY
 from wl_envs.robot.params import LEGS
 
@@ -212,6 +213,76 @@ def swing_clearance(nlp: NlpFormulation) -> None:
             node += n
 
 
+def joint_speed_terms(nlp: NlpFormulation) -> list:
+    """Per point of the `joint_speed` family (see there): (leg rates (HAA, HFE, KFE) [rad/s], the
+    wheel's rolling speed [m/s]) as casadi expressions, built once per NLP (the `joint_rate` cost
+    shares them)."""
+    if "joint_speed_terms" in nlp.cache:
+        return nlp.cache["joint_speed_terms"]
+    robot, out = nlp.robot, []
+    for i, leg in enumerate(LEGS):
+        geom = leg_geometry(robot, leg)
+        P, V = nlp.motion[i]
+        for poly in nlp.motion_polys(i):
+            k, d = poly.node, poly.duration
+            contact = nlp.wheels[i].contact[poly.phase]
+            points = nlp.config.joint_speed_points_contact if contact else nlp.config.joint_speed_points_swing
+            for f in points if k else (0.0, *points):
+                p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
+                # the phase fraction written as the other families write it (their frames are cached by it)
+                frac = {0.0: poly.f0, 0.5: 0.5 * (poly.f0 + poly.f1), 1.0: poly.f1}.get(
+                    f, poly.f0 + f * (poly.f1 - poly.f0)
+                )
+                time = poly.start + f * d
+                pos, eul, vel, erate = nlp.base_state_at(time, nlp.time_window(i, poly.phase, frac, frac))
+                R = rotation_matrix(eul)
+                if contact:
+                    n, _ = nlp.normal_at(p[0], p[1])
+                else:  # as the IK: the lift-off normal turning into the touch-down normal
+                    first = poly.node - poly.index
+                    lift, _ = nlp.normal_at(P[first][0], P[first][1])
+                    touch, _ = nlp.normal_at(P[first + poly.count][0], P[first + poly.count][1])
+                    n = (1 - frac) * lift + frac * touch
+                    n = n / ca.norm_2(n)
+                rel = R.T @ (p + robot.wheel_radius * n - pos)
+                omega_B = R.T @ (euler_rates_matrix(eul) @ erate)
+                v_rel = R.T @ (v - vel) - ca.cross(omega_B, rel)
+                rates = ca.vertcat(*leg_joint_rates(rel - geom.haa_B, v_rel, geom, ca.sqrt, ca.fmax))
+                if contact:
+                    _, _, roll = contact_frame(nlp, i, poly.phase, frac, time, p[0], p[1])
+                    rolling = ca.dot(v, roll)
+                else:
+                    rolling = ca.dot(vel, ca.vertcat(ca.cos(eul[2]), ca.sin(eul[2]), 0))
+                out.append((rates, rolling))
+    nlp.cache["joint_speed_terms"] = out
+    return out
+
+
+def joint_speed(nlp: NlpFormulation) -> None:
+    """The joint speeds the motion asks of the robot (`planners.ik`'s convention) within
+    `TOConfig.joint_speed_fraction` of their limits, at `TOConfig.joint_speed_points_swing` of
+    every swing polynomial (quarters by default), at `joint_speed_points_contact` of every contact
+    polynomial (its middle and end) and at the first node:
+
+    - leg joints: the HAA, HFE and KFE rates that move the wheel centre (the contact point plus
+      r n: the terrain normal in contact, in a swing the lift-off normal turning into the
+      touch-down normal, `planners.ik.wheel_normals`; its rate neglected as in the IK) relative
+      to its hip, in closed form through the leg's kinematics
+      (`planners.to.joint_speed.leg_joint_rates`: J_leg^-1 v);
+    - wheels: in contact the rolling speed over the radius, v . t / r (t the rolling direction);
+      in swing the IK spins the wheel at the base's speed along its heading, bounded alike.
+
+    Not in the thesis's TO, which bounds no joint speed: without it the shipped references asked
+    up to 24 rad/s of the legs and 142 rad/s of the wheels (limits 7.5 and 40)."""
+    robot = nlp.robot
+    fraction = nlp.config.joint_speed_fraction
+    leg_limit = fraction * robot.joint_velocity_limit
+    roll_limit = fraction * robot.wheel_velocity_limit * robot.wheel_radius
+    for rates, rolling in joint_speed_terms(nlp):
+        nlp.add("joint_speed", rates / leg_limit, -1.0, 1.0)
+        nlp.add("joint_speed", rolling / roll_limit, -1.0, 1.0)
+
+
 ConstraintFamily = Callable[["NlpFormulation"], None]
 
 CONSTRAINTS: dict[str, ConstraintFamily] = {
@@ -225,6 +296,7 @@ CONSTRAINTS: dict[str, ConstraintFamily] = {
     "traction": traction,
     "swing_clearance": swing_clearance,
     "hip_torque": hip_torque,
+    "joint_speed": joint_speed,
 }
 """The constraint families by name, in the order their rows enter the NLP. Structural, hence
 always met and not listed: the initial and goal state (variable bounds), zero force in swing

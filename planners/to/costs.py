@@ -4,7 +4,8 @@ The thesis poses the TO as a feasibility problem; these small terms pick a smoot
 among the feasible ones, and a unique one: `wheel_offset` and `force_norm` (and the last node in
 `wheel_speed`) fix directions that nothing else does, so the plans of nearby goals are close
 (`benchmarks/to_uniqueness.py` checks it) and the problem is better conditioned (IPOPT needs
-fewer iterations).
+fewer iterations). `swing_acc` fixes the swings' middle nodes, which the `joint_speed` rows'
+barriers otherwise move along directions no cost sees.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 
-from planners.to.splines import rotation_matrix
+from planners.to.splines import hermite, rotation_matrix
 from wl_envs.robot.params import LEGS
 
 if TYPE_CHECKING:
@@ -97,6 +98,24 @@ def force_norm(nlp: NlpFormulation):
     return total / max(count, 1)
 
 
+def swing_acc(nlp: NlpFormulation):
+    """Mean squared acceleration [m^2/s^4] of the wheels' swing polynomials at their ends. Nothing
+    else fixes where a swing's middle node lies above its clearance (its velocity is
+    `wheel_speed`'s): with the `joint_speed` rows' barriers a re-solve of a short trot from its
+    own plan moved such nodes by up to 3.8 mm at an equal cost (`test_the_optimum_is_unique`
+    allows 1 mm); convex in the node positions, this picks the smoothest swing."""
+    total, count = 0, 0
+    for i in range(len(LEGS)):
+        P, V = nlp.motion[i]
+        for poly in nlp.motion_polys(i):
+            if nlp.wheels[i].contact[poly.phase]:
+                continue
+            k, d = poly.node, poly.duration
+            for s in (0.0, d):
+                total, count = total + ca.sumsqr(hermite(P[k], V[k], P[k + 1], V[k + 1], d, s)[2]), count + 1
+    return total / max(count, 1)
+
+
 CostTerm = Callable[["NlpFormulation"], ca.SX]
 
 COSTS: dict[str, CostTerm] = {
@@ -106,4 +125,5 @@ COSTS: dict[str, CostTerm] = {
     "wheel_speed": wheel_speed,
     "wheel_offset": wheel_offset,
     "force_norm": force_norm,
+    "swing_acc": swing_acc,
 }

@@ -19,14 +19,22 @@ traction           N         max(0, |f . t| - tau_max / r)
 swing_force        N         |f| of wheels in the air
 kinematic_range    m         distance outside the box around the nominal contact point
 hip_torque         N m       max(0, |moment of f about the HAA / HFE axis| - fraction tau_max)
+leg_joint_speed    rad/s     max(0, |q_dot| - limit, |dq / dt| - limit) of the leg joints after IK
+wheel_spin         rad/s     max(0, |spin rate| - limit) of the wheels after IK
 start, goal        m, rad    base position / Euler-angle error at t = 0 and t = T
 =================  ========  =================================================================
+
+The joint speeds are those of `planners.ik.solve_ik_samples` on the checked grid (its rates, from
+pinocchio's leg Jacobians at its joint angles, not the NLP's closed form, and its angles' rate
+between samples, `planners.ik.joint_speeds`), against the robot's limits themselves (the NLP plans
+within `TOConfig.joint_speed_fraction` of them); a sample out of reach reports them as infinite.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from planners.ik import IKError, joint_speeds, solve_ik_samples
 from wl_envs.constants import GRAVITY_W, STANDARD_GRAVITY
 from wl_envs.robot.params import LEGS
 from wl_envs.rotations import euler_rate_to_angular_velocity, euler_to_matrix
@@ -42,6 +50,8 @@ DEFAULT_TOLERANCES = {
     "swing_force": 1e-9,
     "kinematic_range": 0.03,
     "hip_torque": 8.0,  # N m over the planned bound (0.9 tau_max): still within the real limit
+    "leg_joint_speed": 0.0,  # rad/s over the real limit (the plan keeps 10 % off it at its points)
+    "wheel_spin": 0.0,
     "start_pos": 1e-3,
     "start_euler": 1e-3,
     "goal_pos": 1e-3,
@@ -72,6 +82,7 @@ def check(
     goal,
     box,
     hip_torque_limit: float | None = None,
+    speeds: bool = False,
 ) -> dict[str, float]:
     """Largest violation of each family (see the module table) over the sampled times.
 
@@ -82,6 +93,8 @@ def check(
         start, goal: ((x, y, z), (roll, pitch, yaw)) of the base at t = 0 and t = T.
         box: (low, high) corners of the kinematic box around the nominal contact point, base frame [m].
         hip_torque_limit: the bound of the hip_torque family [N m] (None: not checked).
+        speeds: check the joint speeds after IK (leg_joint_speed, wheel_spin); `sample` may then
+            hold its times under "t" (they only integrate the wheel angles).
     """
     R = euler_to_matrix(sample["base_euler"])
     out = _dynamics(sample, R, mass, inertia)
@@ -90,6 +103,13 @@ def check(
     if hip_torque_limit is not None:
         out["hip_torque"] = _hip_torque(sample, R, robot, hip_torque_limit)
     r, eul = sample["base_pos"], sample["base_euler"]
+    if speeds:
+        t = sample.get("t", np.arange(len(r), dtype=float))
+        try:
+            top = joint_speeds(solve_ik_samples(t, sample, robot, terrain), robot)
+            out["leg_joint_speed"], out["wheel_spin"] = top["leg_over"], top["wheel_over"]
+        except IKError:
+            out["leg_joint_speed"] = out["wheel_spin"] = float("inf")
     out["start_pos"] = float(np.linalg.norm(r[0] - start[0]))
     out["start_euler"] = float(np.abs(eul[0] - start[1]).max())
     out["goal_pos"] = float(np.linalg.norm(r[-1] - goal[0]))
@@ -170,6 +190,7 @@ def feasibility_report(result, dt: float = 0.01) -> dict[str, float]:
     n = max(1, round(nlp.T / dt))
     times = np.linspace(0.0, nlp.T, n + 1)
     sample = result.sample(times)
+    sample["t"] = times
     scenario = nlp.scenario
     return check(
         sample,
@@ -182,6 +203,7 @@ def feasibility_report(result, dt: float = 0.01) -> dict[str, float]:
         scenario.goal_pose(nlp.robot),
         (nlp.config.box_low, nlp.config.box_high),
         nlp.config.hip_torque_fraction * nlp.robot.leg_torque_limit if "hip_torque" in nlp.config.constraints else None,
+        speeds="joint_speed" in nlp.config.constraints,
     )
 
 

@@ -75,6 +75,19 @@ class TOConfig:
         hip_torque_fraction: the share of the leg torque limit the planned contact forces may
             ask of the HAA and HFE joints (massless-leg estimate; the rest is left to the
             controllers' feedback and the legs' own dynamics).
+        joint_speed_fraction: the share of the leg joints' and of the wheels' speed limits
+            (`RobotParams.joint_velocity_limit`, `wheel_velocity_limit`) the plan may ask for at
+            the `joint_speed` family's points; the rest covers the cubics between them, so that
+            the 0.01 s grid after IK stays within the limits. Measured on the shipped references:
+            the leg joints overshoot their planned bound by up to 9.5 % between the points
+            (half-mass OverlapWalkCurve's knee), the wheels by 0.3 %.
+        joint_speed_points_swing, joint_speed_points_contact: where in every swing / contact
+            polynomial of a wheel (fractions of it) the `joint_speed` family holds, besides the
+            spline's first node. The joint rates peak in the swings; with only the middle and
+            the end of each swing polynomial, OverlapWalkCurve's knee reached 10.3 rad/s between
+            them (planned <= 6.75), with quarters 7.4 at most over the shipped references (the
+            contact polynomials' middle and end suffice there). Each point is a few hundred
+            expression nodes: IPOPT's setup takes the longer (TrotForward: 2614 -> 3542 rows).
         costs: weights of the regularizing costs (see `planners.to.costs.COSTS`).
         mass, inertia: the planner's model; None takes the robot's total mass and base inertia.
         max_iter, max_cpu_time, tol: IPOPT limits.
@@ -88,6 +101,9 @@ class TOConfig:
     box_high: tuple[float, float, float] = (0.15, 0.08, 0.15)
     swing_clearance: float = 0.05
     hip_torque_fraction: float = 0.9
+    joint_speed_fraction: float = 0.9
+    joint_speed_points_swing: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
+    joint_speed_points_contact: tuple[float, ...] = (0.5, 1.0)
     max_switch_shift: float = 0.02
     switch_fraction: float = 0.3
     optimize_durations: bool = True
@@ -101,6 +117,7 @@ class TOConfig:
             "wheel_speed": 1e-1,
             "wheel_offset": 1e-1,
             "force_norm": 1e-3,
+            "swing_acc": 1e-7,
         }
     )
     mass: float | None = None
@@ -144,10 +161,19 @@ def relaxed_config(**overrides) -> RelaxedTOConfig:
 
     `hip_torque` is dropped too: it is this project's addition (the thesis's TO bounds no joint
     torque; see `planners.to.constraints.hip_torque`), and the relaxed references mirror the
-    thesis's. Everything else -- the contact splines, the box, the swing clearance, the switch
-    bounds, the costs, IPOPT's limits -- is the default config's. Plans are marked
-    ``source: "relaxed"``. Without `hip_torque` the planned contact forces may ask the HAA and
-    HFE joints for more than the torque limit (massless-leg estimate).
+    thesis's. `joint_speed`, also an addition, is kept: a relaxed reference is a motion the robot's
+    joints can make, whatever its dynamics. Everything else -- the contact splines, the box, the
+    swing clearance, the switch bounds, the costs, IPOPT's limits -- is the default config's. Plans
+    are marked ``source: "relaxed"``.
+
+    Measured on the seven registered scenarios (the shipped ``relaxed`` references): all converge
+    with these settings unchanged; their largest linear dynamics violation on the 0.01 s grid is
+    0.41 m g on the trots, 0.094-0.14 m g on the pace, the overlap walk, the gap and the stairs,
+    and 0.0065 m g on the drive (its base acceleration is small and smooth, so it still passes
+    the 0.01 s check); at the 0.04 s points, linear and angular, below 1e-6 m g; the joint speeds
+    after IK within the limits (legs 7.3 rad/s at most, wheels 36). Without `hip_torque` the
+    contact forces ask the HAA / HFE joints (massless-leg estimate, 50 Hz samples) up to 60 N m
+    more than 0.9 tau_max (72 N m) on Stairs, 54 on PaceForward, 48 on OverlapWalkCurve, 11 on Gap.
 
     Args:
         overrides: `TOConfig` fields to change on top of these settings (e.g. ``mass``,
@@ -448,6 +474,21 @@ class NlpFormulation:
             e, _, _ = hermite(E[k], R[k], E[k + 1], R[k + 1], self.base_dt, t - start)
             pos, eul, vel = pos + on * p, eul + on * e, vel + on * v
         return (pos, eul, vel) if with_velocity else (pos, eul)
+
+    def base_state_at(self, t, window: tuple[float, float]):
+        """Base (position, Euler angles, velocity, Euler-angle rates) at a symbolic time known to
+        lie in `window`."""
+        P, V, E, R = self.base_nodes
+        lo, hi = window
+        ks = [k for k in range(self.n_base) if (k + 1) * self.base_dt >= lo and k * self.base_dt <= hi]
+        pos = eul = vel = erate = 0
+        for k in ks:
+            start, end = k * self.base_dt, (k + 1) * self.base_dt
+            on = 1 if len(ks) == 1 else active(t, start, end, open_end=k == self.n_base - 1)
+            p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], self.base_dt, t - start)
+            e, de, _ = hermite(E[k], R[k], E[k + 1], R[k + 1], self.base_dt, t - start)
+            pos, eul, vel, erate = pos + on * p, eul + on * e, vel + on * v, erate + on * de
+        return pos, eul, vel, erate
 
     def wheel_motion_at(self, i: int, t, window=None):
         """(pos, vel, acc) of wheel i's contact point at time t."""

@@ -17,7 +17,18 @@ from wl_envs.errors import ConfigError, PlanningError
 from wl_envs.gaits import ContactSchedule
 from wl_envs.scenarios import make_scenario
 
-FAMILIES = ("terrain", "rolling", "unilateral", "friction", "traction", "swing_force", "kinematic_range", "hip_torque")
+FAMILIES = (
+    "terrain",
+    "rolling",
+    "unilateral",
+    "friction",
+    "traction",
+    "swing_force",
+    "kinematic_range",
+    "hip_torque",
+    "leg_joint_speed",
+    "wheel_spin",
+)
 
 
 @pytest.fixture(scope="module")
@@ -237,3 +248,33 @@ def test_hip_torque_estimate_matches_the_joint_torques_of_the_contact_force(para
                 worst[axis] = max(worst[axis], abs(abs(moment) - abs(tau[axis])))
     assert worst[0] <= 1e-3 * params.leg_torque_limit
     assert worst[1] <= 0.08 * params.leg_torque_limit  # measured 4.4 N m (HAA up to a few degrees)
+
+
+def test_the_fine_grid_check_reports_a_plan_too_fast_for_the_joints(short_trot, params):
+    """The short trot's samples with one wheel's swings and another's rolling sped up: the check
+    measures by how much the speeds after IK exceed the limits."""
+    from planners.to.feasibility import check
+
+    nlp = short_trot.nlp
+    times = np.linspace(0.0, nlp.T, round(nlp.T / 0.01) + 1)
+    sample = short_trot.sample(times)
+    sample["t"] = times
+
+    def report(s):
+        start, goal = nlp.scenario.start_pose(params), nlp.scenario.goal_pose(params)
+        box = (nlp.config.box_low, nlp.config.box_high)
+        return check(s, nlp.terrain, params, nlp.mass, nlp.inertia, nlp.mu, start, goal, box, speeds=True)
+
+    assert report(sample)["leg_joint_speed"] == 0.0 and report(sample)["wheel_spin"] == 0.0
+    fast = {k: v.copy() for k, v in sample.items()}
+    fast["wheel_vel"][~sample["contact"][:, 0], 0, 2] += 2.0  # LF's centre 2 m/s upward in its swings
+    slow_knee = report(fast)
+    assert slow_knee["leg_joint_speed"] > 1.0 and slow_knee["wheel_spin"] == 0.0  # the knee: ~6 rad/s per m/s
+    assert not passes(slow_knee)
+    rolling = sample["contact"][:, 3]
+    fast = {k: v.copy() for k, v in sample.items()}
+    fast["wheel_vel"][rolling, 3, 0] += 4.0  # RH rolls 4 m/s faster than planned
+    spin = report(fast)
+    expected = (sample["wheel_vel"][rolling, 3, 0].max() + 4.0) / params.wheel_radius - params.wheel_velocity_limit
+    assert spin["wheel_spin"] == pytest.approx(expected, rel=1e-3)
+    assert not passes(spin)
