@@ -79,8 +79,8 @@ class TOConfig:
             (`RobotParams.joint_velocity_limit`, `wheel_velocity_limit`) the plan may ask for at
             the `joint_speed` family's points; the rest covers the cubics between them, so that
             the 0.01 s grid after IK stays within the limits. Measured on the shipped references:
-            the leg joints overshoot their planned bound by up to 9.5 % between the points
-            (half-mass OverlapWalkCurve's knee), the wheels by 0.3 %.
+            the leg joints overshoot their planned bound (6.75 rad/s) by up to 10 % between the
+            points (Stairs' knee, 7.43 rad/s), the wheels (36 rad/s) by 0.3 %.
         joint_speed_points_swing, joint_speed_points_contact: where in every swing / contact
             polynomial of a wheel (fractions of it) the `joint_speed` family holds, besides the
             spline's first node. The joint rates peak in the swings; with only the middle and
@@ -168,12 +168,12 @@ def relaxed_config(**overrides) -> RelaxedTOConfig:
 
     Measured on the seven registered scenarios (the shipped ``relaxed`` references): all converge
     with these settings unchanged; their largest linear dynamics violation on the 0.01 s grid is
-    0.41 m g on the trots, 0.094-0.14 m g on the pace, the overlap walk, the gap and the stairs,
+    0.41 m g on the trots, 0.098-0.12 m g on the pace, the overlap walk, the gap and the stairs,
     and 0.0065 m g on the drive (its base acceleration is small and smooth, so it still passes
     the 0.01 s check); at the 0.04 s points, linear and angular, below 1e-6 m g; the joint speeds
     after IK within the limits (legs 7.3 rad/s at most, wheels 36). Without `hip_torque` the
-    contact forces ask the HAA / HFE joints (massless-leg estimate, 50 Hz samples) up to 60 N m
-    more than 0.9 tau_max (72 N m) on Stairs, 54 on PaceForward, 48 on OverlapWalkCurve, 11 on Gap.
+    contact forces ask the HAA / HFE joints (massless-leg estimate, 50 Hz samples) up to 61 N m
+    more than 0.9 tau_max (72 N m) on Stairs, 54 on PaceForward, 46 on OverlapWalkCurve, 14 on Gap.
 
     Args:
         overrides: `TOConfig` fields to change on top of these settings (e.g. ``mass``,
