@@ -15,6 +15,7 @@ from wl_envs.errors import ConfigError, UnknownNameError
 from wl_envs.metrics import ActuationMetrics, RolloutLog, TrackingErrors, actuation_metrics, tracking_errors
 from wl_envs.observation import PREVIEW_S, ObservationMap
 from wl_envs.reference import load_reference
+from wl_envs.robot.actuators import dc_motor_envelopes
 from wl_envs.robot.indices import LEG_JOINT_SLOTS, WHEEL_JOINT_SLOTS, MjIndex
 from wl_envs.robot.params import LEGS, RobotParams, default_robot_params
 from wl_envs.rotations import euler_to_quat, quat_to_euler
@@ -53,6 +54,19 @@ class WheeledLeggedEnv(gym.Env):
       (``pd_action_scale`` rad per unit) and wheel speed targets as fractions of the wheel speed
       limit, tracked by PD drives inside MuJoCo (`wl_envs.scene.PdGains`) for 8 physics steps:
       50 Hz.
+
+    ## Actuators
+    By default the drives are DC motors (`wl_envs.robot.actuators.dc_motor_envelopes` of
+    ``robot``; IsaacLab's ANYdrive model): on every physics step each joint's torque is
+    saturated to its torque–speed envelope at the joint's current speed. A leg drive gives its
+    full 80 N m up to 2.5 rad/s, driving torque falling linearly to zero at the 7.5 rad/s no-load
+    speed (``120 (1 - |q_dot| / 7.5)`` N m), and the full cap when braking; the wheels alike
+    (40 N m cap, 60 N m stall, 40 rad/s). ``info["envelope_saturated"]`` is the fraction of the 16
+    joints the envelope cut on the step (by more than 1e-9 N m; in ``"pd"`` mode: of joint-substeps
+    whose drive force ended on an envelope bound tighter than its cap), ``info["envelope_saturated_total"]``
+    the count since the reset. ``ideal_actuators=True`` gives the constant caps alone (±80 N m,
+    ±40 N m at any speed: the robot before the envelope). The benchmark's ``actuator`` condition
+    (`wl_envs.wrappers.Actuator`) adds delay, lag and strength on top.
 
     A NaN or infinite action, or one of the wrong shape, raises ``ValueError`` naming the
     offending entries; nothing non-finite ever reaches the simulator. A finite action of any
@@ -118,9 +132,9 @@ class WheeledLeggedEnv(gym.Env):
     ``max_tilt_rad`` [rad], ``max_height_drop`` [m] (see Episode End), ``success_radius`` [m],
     ``log_contact_forces`` (record the wheels' contact forces in `rollout_log`; off by default,
     it costs ~10 us a step), ``render_mode`` ("rgb_array" or "human"), ``width``, ``height``,
-    ``sim_terrain`` (a `Terrain` MuJoCo simulates in place of the scenario's, for a terrain
-    mismatch: ``terrain``, the observation's ``height`` and the metric keep the scenario's,
-    which the controllers plan on; default None: the scenario's), and
+    ``ideal_actuators`` (see Actuators), ``sim_terrain`` (a `Terrain` MuJoCo simulates in place
+    of the scenario's, for a terrain mismatch: ``terrain``, the observation's ``height`` and the
+    metric keep the scenario's, which the controllers plan on; default None: the scenario's), and
     keyword overrides of the scenario (``goal_xy``, ``gap_width``, ``step_height``, ``gait``, ...;
     see `wl_envs.scenarios.make_scenario`).
 
@@ -159,6 +173,7 @@ class WheeledLeggedEnv(gym.Env):
         width: int = 640,
         height: int = 480,
         sim_terrain: Terrain | None = None,
+        ideal_actuators: bool = False,
         **scenario_overrides: Any,
     ):
         if action_mode not in ACTUATIONS:
@@ -193,6 +208,7 @@ class WheeledLeggedEnv(gym.Env):
             width=width,
             height=height,
             sim_terrain=sim_terrain,
+            ideal_actuators=ideal_actuators,
         )
         if sim_terrain is not None and not isinstance(sim_terrain, Terrain):
             raise ConfigError(f"sim_terrain must be a Terrain or None, got {type(sim_terrain).__name__}")
@@ -242,6 +258,13 @@ class WheeledLeggedEnv(gym.Env):
         identity = np.array_equal(self.index.actuator, np.arange(self.model.nu))
         self._actuator = slice(None) if identity else self.index.actuator  # a slice is cheaper to write
 
+        self.ideal_actuators = bool(ideal_actuators)
+        self.envelopes = None if self.ideal_actuators else dc_motor_envelopes(self.robot)
+        if self.envelopes is not None:
+            self._env_stall, self._env_cap, self._env_w0 = self.envelopes.per_joint()
+            # the actuators' forcerange rows in joint order (pd mode saturates through them)
+            self._forcerange = self.model.actuator_forcerange
+            self._act_of_joint = self.index.actuator if not identity else np.arange(16)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(16,), dtype=np.float32)
         self._qpos_legs = self.index.qpos_joint[LEG_JOINT_SLOTS]
         self._warnings = tuple(self.data.warning[int(w)] for w in _DIVERGENCE_WARNINGS)  # live views
@@ -327,6 +350,7 @@ class WheeledLeggedEnv(gym.Env):
             d.ctrl[self._actuator] = self._ctrl_offset
         mujoco.mj_forward(m, d)
         self._step_count = 0
+        self._envelope_cut_total = 0
         self._fell = False
         self._diverged = False
         self._log_len = 0
@@ -383,10 +407,36 @@ class WheeledLeggedEnv(gym.Env):
         if ended:
             return self._terminated_step()
         m, d = self.model, self.data
-        d.ctrl[self._actuator] = self._ctrl_offset + self._ctrl_scale * a
+        command = self._ctrl_offset + self._ctrl_scale * a
         w_pos, w_vel, w_acc = self._warnings
         warnings_before = w_pos.number + w_vel.number + w_acc.number
-        mujoco.mj_step(m, d, nstep=self.frame_skip)
+        if self.envelopes is None:
+            d.ctrl[self._actuator] = command
+            mujoco.mj_step(m, d, nstep=self.frame_skip)
+            cut = 0
+        elif self.action_mode == "torque":
+            cut = 0
+            for _ in range(self.frame_skip):  # one physics step at the default timestep
+                low, high = self._envelope_limits()
+                torque = np.minimum(np.maximum(command, low), high)
+                cut += int(np.count_nonzero(np.abs(torque - command) > 1e-9))
+                d.ctrl[self._actuator] = torque
+                mujoco.mj_step(m, d)
+            cut = cut / self.frame_skip if self.frame_skip > 1 else cut
+        else:
+            d.ctrl[self._actuator] = command
+            cut = 0
+            for _ in range(self.frame_skip):
+                low, high = self._envelope_limits()
+                self._forcerange[self._act_of_joint, 0] = low
+                self._forcerange[self._act_of_joint, 1] = high
+                mujoco.mj_step(m, d)
+                force = d.actuator_force[self._act_of_joint]
+                at_low = (low > -self._env_cap) & (force <= low + 1e-9)
+                at_high = (high < self._env_cap) & (force >= high - 1e-9)
+                cut += int(np.count_nonzero(at_low | at_high))
+            cut = cut / self.frame_skip
+        self._envelope_cut_total += cut
         self._step_count += 1
         # MuJoCo resets a diverged simulation inside mj_step and counts mjWARN_BADQPOS/BADQVEL/BADQACC
         if w_pos.number + w_vel.number + w_acc.number != warnings_before:
@@ -424,6 +474,8 @@ class WheeledLeggedEnv(gym.Env):
             "is_success": success,
             "fell": fell,
             "diverged": False,
+            "envelope_saturated": cut / 16,
+            "envelope_saturated_total": self._envelope_cut_total,
             **terms,
         }
         if self.render_mode == "human":
@@ -432,6 +484,15 @@ class WheeledLeggedEnv(gym.Env):
         if fell:
             self._terminal = [obs.copy(), dict(info), False]  # (observation, info, warned) until reset
         return obs, reward, fell, False, info
+
+    def _envelope_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lowest, highest) torque [N m] of the 16 drives at the joints' current speeds (joint
+        order; `DriveEnvelopes.limits` written out for speed)."""
+        stall, cap = self._env_stall, self._env_cap
+        u = self.data.qvel[self.index.qvel_joint] / self._env_w0
+        low = np.maximum(np.minimum(stall * (-1.0 - u), 0.0), -cap)
+        high = np.minimum(np.maximum(stall * (1.0 - u), 0.0), cap)
+        return low, high
 
     def _terminated_step(self):
         """A step after termination: the terminal observation again, reward 0, no physics."""
@@ -557,8 +618,6 @@ class WheeledLeggedEnv(gym.Env):
         """Joint speeds, torque-envelope use, power, energy and cost of transport of the episode so
         far (`wl_envs.metrics.actuation_metrics`, against the DC-motor envelopes of `robot` and the
         simulated model's total mass)."""
-        from wl_envs.robot.actuators import dc_motor_envelopes
-
         mass = float(mujoco.mj_getTotalmass(self.model))
         return actuation_metrics(self.rollout_log(), dc_motor_envelopes(self.robot), mass)
 

@@ -65,19 +65,82 @@ def test_actuator_step_response_shows_its_delay_then_its_lag():
         Actuator(gym.make("wl_envs/Drive-v0"), lag_s=0.0, delay_s=0.001)
 
 
-def test_full_torque_at_speed_is_at_most_the_dc_envelope():
-    spins = {"LF_KFE": 6.0, "RF_KFE": -6.0, "LF_HFE": 10.0, "LF_WHEEL": 30.0, "RF_WHEEL": 10.0}
-    # IsaacLab's DC motor: min(cap, stall (1 - qd / w0)) when driving, the full cap when braking
-    expected = {"LF_KFE": 120 * (1 - 6 / 7.5), "RF_KFE": 80.0, "LF_HFE": 0.0, "LF_WHEEL": 60 * (1 - 30 / 40)}
-    expected["RF_WHEEL"] = 40.0
-    measured = {}
-    for envelope in ("dc", None):
-        env = Actuator(gym.make("wl_envs/Drive-v0"), lag_s=0.0, delay_s=0.0, envelope=envelope)
+SPINS = {"LF_KFE": 6.0, "RF_KFE": -6.0, "LF_HFE": 10.0, "LF_WHEEL": 30.0, "RF_WHEEL": 10.0}
+# IsaacLab's DC motor: min(cap, stall (1 - qd / w0)) when driving, the full cap when braking
+ENVELOPE_TORQUE = {
+    "LF_KFE": 120 * (1 - 6 / 7.5),
+    "RF_KFE": 80.0,
+    "LF_HFE": 0.0,
+    "LF_WHEEL": 60 * (1 - 30 / 40),
+    "RF_WHEEL": 40.0,
+}
+
+
+def _spin(base, spins: dict) -> None:
+    for name, speed in spins.items():
+        base.data.qvel[base.index.qvel_joint[_joint(name)]] = speed
+    mujoco.mj_forward(base.model, base.data)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_the_env_holds_every_torque_to_the_dc_envelope_by_default(sign):
+    """A step of full torque command on spinning joints yields at most the envelope's torque;
+    ``ideal_actuators=True`` gives the caps whatever the speed."""
+    spins = {name: sign * speed for name, speed in SPINS.items()}
+    caps = np.where(["WHEEL" in n for n in JOINT_NAMES], 40.0, 80.0)
+    for ideal in (False, True):
+        env = gym.make("wl_envs/Drive-v0", ideal_actuators=ideal)
         env.reset(seed=0)
         base = env.unwrapped
-        for name, speed in spins.items():
-            base.data.qvel[base.index.qvel_joint[_joint(name)]] = speed
-        mujoco.mj_forward(base.model, base.data)
+        _spin(base, spins)
+        _, _, _, _, info = env.step(sign * np.ones(16))
+        torque = _applied_torque(env)
+        if ideal:
+            assert np.allclose(torque, sign * caps, atol=1e-9) and info["envelope_saturated"] == 0.0
+            continue
+        for name, tau in ENVELOPE_TORQUE.items():
+            assert torque[_joint(name)] == pytest.approx(sign * tau, abs=1e-9), name
+        assert torque[_joint("LH_KFE")] == pytest.approx(sign * 80.0)  # at rest: the cap
+        assert info["envelope_saturated"] == pytest.approx(3 / 16)  # LF_KFE, LF_HFE, LF_WHEEL were cut
+        assert info["envelope_saturated_total"] == 3
+        low, high = base.envelopes.limits(np.array([spins.get(n, 0.0) for n in JOINT_NAMES]))
+        assert np.all(torque >= low - 1e-9) and np.all(torque <= high + 1e-9)
+
+
+def test_pd_drives_meet_the_dc_envelope():
+    """In ``pd`` mode the envelope bounds the drives' force on each physics step: a knee of a
+    robot in the air turning at 6 rad/s towards a target far along its motion gets at most the
+    envelope's driving torque (24 N m at 6 rad/s, 120 (1 - qd / 7.5)); ideal drives push with
+    the PD's full cap."""
+    force, speeds = {}, {}
+    for ideal in (False, True):
+        env = gym.make("wl_envs/Drive-v0", action_mode="pd", ideal_actuators=ideal)
+        env.reset(seed=0)
+        base = env.unwrapped
+        base.data.qpos[base.index.qpos_root + 2] += 1.0  # in the air: the leg swings freely
+        _spin(base, {"LF_KFE": 6.0})
+        action = np.zeros(16)
+        action[_joint("LF_KFE")] = 1.0  # the target 0.5 rad along the motion
+        env.step(action)
+        a = base.index.actuator[_joint("LF_KFE")]
+        force[ideal] = float(base.data.actuator_force[a])
+        speeds[ideal] = float(base.data.qvel[base.index.qvel_joint[_joint("LF_KFE")]])
+        if not ideal:  # the last substep's bound: the envelope at a speed above the start's
+            high = float(base.model.actuator_forcerange[a, 1])
+            assert speeds[ideal] > 6.0 and 0.0 <= high <= 120 * (1 - 6.0 / 7.5) + 1e-9
+            assert force[ideal] <= high + 1e-9
+    assert speeds[False] < 7.5  # no drive can push a joint past its no-load speed
+    assert speeds[True] > 10.0  # the ideal drive does (11.6 rad/s after the 20 ms step)
+
+
+def test_full_torque_at_speed_is_at_most_the_dc_envelope():
+    spins, expected = SPINS, ENVELOPE_TORQUE
+    measured = {}
+    for envelope in ("dc", None):
+        # on ideal drives, so that the wrapper's envelope is the only one
+        env = Actuator(gym.make("wl_envs/Drive-v0", ideal_actuators=True), lag_s=0.0, delay_s=0.0, envelope=envelope)
+        env.reset(seed=0)
+        _spin(env.unwrapped, spins)
         _, _, _, _, info = env.step(np.ones(16))
         measured[envelope] = (_applied_torque(env), info)
     torque, info = measured["dc"]

@@ -15,7 +15,7 @@ lag (1st order) 2.27 ms / U(0, 2.27 ms)  torque bandwidth > 70 Hz (Hutter et al.
                                          time constant <= 1 / (2 pi 70 Hz) = 2.27 ms (derived)
 strength        1.0 / U(0.9, 1.1) per    walk-these-ways' motor strength x U(0.9, 1.1)
                 joint
-envelope        DC motor                 IsaacLab's ANYdrive DCMotor, `wl_envs.robot.actuators`
+envelope        DC motor (the env's)     IsaacLab's ANYdrive DCMotor, `wl_envs.robot.actuators`
 ==============  =======================  ====================================================
 """
 
@@ -58,12 +58,18 @@ class Actuator(gym.Wrapper):
        the step: ``y += (1 - exp(-dt / lag_s)) (tau_delayed - y)``; the torque applied over a
        step is the lag's value at the step's end (``lag_s = 0``: no lag);
     3. the motor strength: ``strength * y`` (one factor, or one per joint in action order);
-    4. saturation at the drive's torque–speed envelope at the joint's current speed
-       (`wl_envs.robot.actuators`; ``envelope="dc"``: `dc_motor_envelopes` of the env's robot,
-       a `DriveEnvelopes` for others, None: the constant caps ±80 N m legs, ±40 N m wheels).
+    4. saturation at the constant caps (±80 N m legs, ±40 N m wheels: a strength above 1
+       cannot exceed them), or with `envelope` at a torque–speed envelope at the joint's
+       current speed (``"dc"``: `dc_motor_envelopes` of the env's robot; a `DriveEnvelopes`).
+
+    The env itself saturates every torque at its drives' DC-motor envelope (`WheeledLeggedEnv`,
+    Actuators; on unless it was made with ``ideal_actuators=True``), so the default
+    ``envelope=None`` leaves the envelope to it; ``envelope="dc"`` on an env made with
+    ``ideal_actuators=True`` applies the same envelope here instead (on both it cuts the same
+    torques twice, at the same speeds, to the same values).
 
     The result goes to the env as a fraction of the caps. ``info["actuator_saturated"]`` is the
-    fraction of the 16 joints whose torque the envelope cut on this step (by more than 1e-9 N m),
+    fraction of the 16 joints whose torque this wrapper's saturation cut on this step (by more than 1e-9 N m),
     ``info["actuator_saturated_total"]`` the joint-steps cut since the reset (also
     `saturated_total`, and `saturated_per_joint` per joint). `params` holds the settings.
     Only for ``action_mode="torque"``.
@@ -75,7 +81,7 @@ class Actuator(gym.Wrapper):
         lag_s: float = ACTUATOR_LAG_S[1],
         delay_s: float = 0.0025,
         strength=1.0,
-        envelope: DriveEnvelopes | str | None = "dc",
+        envelope: DriveEnvelopes | str | None = None,
     ):
         super().__init__(env)
         base = env.unwrapped
@@ -110,7 +116,8 @@ class Actuator(gym.Wrapper):
             "delay_s": self.delay_s,
             "delay_steps": self.delay_steps,
             "strength": self.strength.tolist(),
-            "envelope": "none" if envelope is None else "dc",
+            # the envelope the torques meet, here or in the env
+            "envelope": "dc" if envelope is not None or base.envelopes is not None else "none",
         }
         self._clear()
 
@@ -157,7 +164,7 @@ class Actuator(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def sample_actuator(env: gym.Env, rng: np.random.Generator, envelope: DriveEnvelopes | str | None = "dc") -> Actuator:
+def sample_actuator(env: gym.Env, rng: np.random.Generator, envelope: DriveEnvelopes | str | None = None) -> Actuator:
     """`Actuator` with drawn settings, in this order: delay ``U{0..10}`` control steps, lag
     ``U(0, 2.27 ms)``, 16 strengths ``U(0.9, 1.1)`` (see the module docstring)."""
     dt = env.unwrapped.control_dt

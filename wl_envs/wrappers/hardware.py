@@ -6,7 +6,7 @@ own draws in the order its sampler documents), and wrapping in that order from t
 1. ``terrain``: `sample_terrain_mismatch` (a new env simulating `perturbed_terrain`);
 2. ``friction``: `sample_friction`;
 3. ``model``: `sample_model_mismatch` (payload and link masses);
-4. ``actuator``: `sample_actuator` (delay, lag, strength, torque–speed envelope);
+4. ``actuator``: `sample_actuator` (delay, lag, strength; the env's torque–speed envelope after);
 5. ``state_estimate``: `sample_state_estimate` (draws the estimate's seed);
 6. ``latency``: `sample_latency`, outermost: the controller reads the estimate late.
 
@@ -41,10 +41,10 @@ _CONDITIONS = {
 }
 
 
-def hardware(env: gym.Env, rng: np.random.Generator, envelope: DriveEnvelopes | str | None = "dc") -> gym.Env:
+def hardware(env: gym.Env, rng: np.random.Generator, envelope: DriveEnvelopes | str | None = None) -> gym.Env:
     """`env` under every hardware-like condition, drawn from `rng` (see the module docstring).
     Returns a new env (the terrain is compiled into the model); `env` itself is left as it is.
-    `envelope` is the `Actuator`'s ("dc", a `DriveEnvelopes`, or None for constant caps)."""
+    `envelope` is the `Actuator`'s (None: the env's own envelope, see `Actuator`)."""
     env = sample_terrain_mismatch(env, rng)
     env = sample_friction(env, rng)
     env = sample_model_mismatch(env, rng)
