@@ -54,7 +54,9 @@ class WbcPolicy:
         self.reference = ControlReference.from_trajectory(
             self.trajectory, self.joints, base.terrain, base.robot, base.control_dt
         )
-        cfg = wbc_config or WbcConfig(mu=base.terrain.friction)
+        # the WBC assumes the terrain's friction and the env's drives (the DC-motor envelope
+        # unless the env's actuators are ideal)
+        cfg = wbc_config or WbcConfig(mu=base.terrain.friction, torque_speed_envelope=base.envelopes is not None)
         self.wbc = WholeBodyController(base.robot, base.terrain, cfg)
         self.robot = self.wbc.robot
         self.reset()
@@ -64,6 +66,7 @@ class WbcPolicy:
         self.wbc.reset()
         self._solve_times: list[float] = []
         self._tick_times: list[float] = []
+        self._saturated = 0
 
     def target(self, k: int, q: np.ndarray, v: np.ndarray) -> WbcTarget:
         raise NotImplementedError
@@ -77,6 +80,7 @@ class WbcPolicy:
         out = self.wbc.compute(q, v, self.target(k, q, v))
         self._solve_times.append(out.solve_time_s)
         self._tick_times.append(out.tick_time_s)
+        self._saturated += out.saturated
         self.last_output = out
         return (out.tau / self.wbc.tau_max).astype(np.float32)
 
@@ -101,6 +105,8 @@ class WbcPolicy:
             "wbc_solve_ms_median": float(np.median(solve)) if len(solve) else float("nan"),
             "wbc_solve_ms_p99": float(np.percentile(solve, 99)) if len(solve) else float("nan"),
             "wbc_tick_ms_median": float(np.median(tick)) if len(tick) else float("nan"),
+            # torques the WBC clipped to its limits (the envelope), per joint and tick
+            "wbc_saturated_fraction": self._saturated / (16 * len(tick)) if len(tick) else 0.0,
         }
 
 

@@ -14,8 +14,10 @@ assembled from one object per task and constraint (`controllers.wbc_terms`, stac
   (MuJoCo puts the contact at mid-penetration);
 - ``f = 0`` for wheels in the air; friction: a regular octagonal pyramid inscribed in the cone
   ``|f_t| <= mu f . n`` (MuJoCo's elliptic cone), ``0 <= f . n <= f_max``;
-- torque limits ``|M_j qdd + h_j - J_c,j^T f| <= tau_max`` [N m], *soft*: when the static need
-  exceeds the limit the QP gives slack instead of failing, and the torques are clipped.
+- torque limits ``low <= M_j qdd + h_j - J_c,j^T f <= high`` [N m], *soft*: when the static
+  need exceeds the limit the QP gives slack instead of failing, and the torques are clipped;
+  (low, high) is the drives' torque–speed envelope at the measured joint speeds
+  (`WbcConfig.torque_speed_envelope`, the env's DC-motor model) or ``+-tau_max``.
 
 Tasks (weighted least squares): base linear and angular acceleration (PD on the reference +
 feed-forward), swing-wheel centre acceleration (PD + feed-forward), contact forces (the
@@ -53,6 +55,7 @@ from controllers.wbc_terms import (
     WheelSpinTask,
 )
 from wl_envs.errors import ConfigError
+from wl_envs.robot.actuators import dc_motor_envelopes
 from wl_envs.robot.builder import BASE_BODY
 from wl_envs.robot.indices import LEG_JOINT_SLOTS, WHEEL_JOINT_SLOTS
 from wl_envs.robot.params import RobotParams
@@ -79,6 +82,10 @@ class WbcConfig:
         early_touchdown_m: a wheel the reference has descending in the air is treated as in
             contact once its clearance is below this [m] (early touchdown).
         torque_decay: factor applied to the last good torques on each failed tick.
+        torque_speed_envelope: bound the torques by the drives' DC-motor torque–speed envelope
+            (`wl_envs.robot.actuators.dc_motor_envelopes` of the robot) at the measured joint
+            speeds, as the env's actuators do; False: the constant caps (±80 N m legs, ±40 N m
+            wheels), for an env made with ``ideal_actuators=True``.
         solver: one of `controllers.qp.QP_SOLVERS`.
     """
 
@@ -103,6 +110,7 @@ class WbcConfig:
     late_touchdown_m: float = 0.02
     early_touchdown_m: float = 0.003
     torque_decay: float = 0.9
+    torque_speed_envelope: bool = True
     solver: str = "daqp"
 
     def __post_init__(self):
@@ -142,7 +150,8 @@ class WbcOutput:
     qdd: Shape (22,) or None; force: Shape (4, 3) [N] or None (None on a failed tick);
     contact: the contact state used; ok; status: the solver's word; torque_slack: by how much the
     QP's torques exceeded the limits before clipping [N m] (0 when the soft rows held);
-    solve_time_s, tick_time_s."""
+    solve_time_s, tick_time_s; saturated: how many of the 16 torques were clipped to the limits
+    (by more than 1e-9 N m)."""
 
     tau: np.ndarray
     qdd: np.ndarray | None
@@ -153,6 +162,7 @@ class WbcOutput:
     torque_slack: float
     solve_time_s: float
     tick_time_s: float
+    saturated: int = 0
 
 
 def effective_contact(
@@ -209,7 +219,8 @@ class WholeBodyController:
             AccelerationRegularization(m.nv, cfg.w_reg),
             ContactForceTask(3 * n_wheels, cfg.w_force),
         )
-        self.torque_limits = TorqueLimits(self.v_joint, self.tau_max)
+        self.envelopes = dc_motor_envelopes(params) if cfg.torque_speed_envelope else None
+        self.torque_limits = TorqueLimits(self.v_joint, self.tau_max, self.envelopes)
         self.constraints = (
             FloatingBaseDynamics(m.joints[1].nv),  # the free flyer's velocities come first in v
             RollingContact(),
@@ -245,14 +256,16 @@ class WholeBodyController:
         result = solve_qp(self.last_problem, self.config.solver)
         self.last_timing = (t_kin - t0, t_build - t_kin)  # [s]: dynamics + kinematics, tasks + QP build
         contact = state.contact
+        low, high = self.torque_limits.limits(state)
         if not result.ok:
-            return self._fail(t0, result.status, contact, result.solve_time_s)
+            return self._fail(t0, result.status, contact, result.solve_time_s, (low, high))
         qdd, f = result.x[self.layout["qdd"]], result.x[self.layout["f"]]
         tau = self.torque_limits.torques(state, qdd, f)
         if not np.all(np.isfinite(tau)):
-            return self._fail(t0, "non-finite torques", contact, result.solve_time_s)
-        slack = float(max(0.0, (np.abs(tau) - self.tau_max).max()))
-        tau = np.clip(tau, -self.tau_max, self.tau_max)
+            return self._fail(t0, "non-finite torques", contact, result.solve_time_s, (low, high))
+        excess = np.maximum(low - tau, tau - high)
+        slack = float(max(0.0, excess.max()))
+        tau = np.clip(tau, low, high)
         self.last_tau = tau
         return WbcOutput(
             tau,
@@ -264,6 +277,7 @@ class WholeBodyController:
             slack,
             result.solve_time_s,
             time.perf_counter() - t0,
+            int(np.count_nonzero(excess > 1e-9)),
         )
 
     def measure(self, q: np.ndarray, v: np.ndarray, target: WbcTarget) -> WbcState:
@@ -320,9 +334,12 @@ class WholeBodyController:
             contact_drift=drift,
         )
 
-    def _fail(self, t0: float, status: str, contact: np.ndarray, solve_time: float) -> WbcOutput:
+    def _fail(self, t0: float, status: str, contact: np.ndarray, solve_time: float, limits=None) -> WbcOutput:
+        """The last good torques, decayed (and within `limits`, (low, high) [N m], when known)."""
         self.failures += 1
         self.last_tau = self.config.torque_decay * self.last_tau
+        if limits is not None:
+            self.last_tau = np.clip(self.last_tau, *limits)
         return WbcOutput(
             self.last_tau.copy(), None, None, contact, False, status, 0.0, solve_time, time.perf_counter() - t0
         )

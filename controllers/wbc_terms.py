@@ -241,18 +241,29 @@ class AirborneWheels:
 
 
 class TorqueLimits:
-    """Joint torques ``tau = M_j qdd + h_j - J_c,j^T f`` within ``+-tau_max`` [N m], as *soft*
+    """Joint torques ``tau = M_j qdd + h_j - J_c,j^T f`` within their limits [N m], as *soft*
     rows: when the static need exceeds a limit the QP gives slack instead of failing (the
-    controller clips the torques). `v_idx`: the actuated joints' indices in v."""
+    controller clips the torques). `v_idx`: the actuated joints' indices in v (`JOINT_NAMES`
+    order). The limits are ``+-tau_max``, or with `envelopes` (a
+    `wl_envs.robot.actuators.DriveEnvelopes`) the drives' torque–speed envelope at the measured
+    joint speeds ``v[v_idx]``: less driving torque the faster a joint turns, none at its no-load
+    speed, the full cap when braking."""
 
-    def __init__(self, v_idx: np.ndarray, tau_max: np.ndarray):
-        self.v_idx, self.tau_max = v_idx, tau_max
+    def __init__(self, v_idx: np.ndarray, tau_max: np.ndarray, envelopes=None):
+        self.v_idx, self.tau_max, self.envelopes = v_idx, tau_max, envelopes
+
+    def limits(self, s: WbcState) -> tuple[np.ndarray, np.ndarray]:
+        """(lowest, highest) joint torque [N m] at the state `s`."""
+        if self.envelopes is None:
+            return -self.tau_max, self.tau_max
+        return self.envelopes.limits(s.v[self.v_idx])
 
     def compute(self, s: WbcState, target) -> Constraint:
         j = self.v_idx
         hj = s.h[j]
+        low, high = self.limits(s)
         A = (("qdd", None, s.M[j]), ("f", None, -s.contact_J[:, j].T))
-        return Constraint(A, -self.tau_max - hj, self.tau_max - hj, soft=True)
+        return Constraint(A, low - hj, high - hj, soft=True)
 
     def torques(self, s: WbcState, qdd: np.ndarray, f: np.ndarray) -> np.ndarray:
         """The joint torques [N m] the rows bound, at a solution (qdd, f)."""

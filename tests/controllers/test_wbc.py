@@ -3,6 +3,8 @@ and closed-loop standing and driving in MuJoCo."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 
@@ -10,7 +12,7 @@ import controllers.wbc as wbc_module
 from baselines.wbc_only import WbcOnlyPolicy
 from controllers.policy import rollout
 from controllers.qp import QpResult
-from controllers.wbc import WbcTarget, WholeBodyController, effective_contact
+from controllers.wbc import WbcConfig, WbcTarget, WholeBodyController, effective_contact
 from wl_envs.constants import STANDARD_GRAVITY
 from wl_envs.env import WheeledLeggedEnv
 from wl_envs.robot.params import LEGS
@@ -106,6 +108,30 @@ def test_qp_output_satisfies_friction_torque_limits_and_dynamics(params):
         obs, _, terminated, _, _ = env.step(action)
         assert not terminated
     assert checked == 12
+
+
+def test_torques_stay_in_the_envelope_at_the_measured_joint_speeds(params):
+    """Asked to lift the base at 10 m/s^2 while the LF knee turns at 7 rad/s along the torque
+    it must give: with constant caps the knee gives ~12.7 N m; with the DC envelope only
+    120 (1 - 7/7.5) = 8 N m is left at that speed, and the WBC's knee torque stays at it (the
+    other legs take the load) while every torque stays within the envelope's (low, high)."""
+    out = {}
+    for envelope in (True, False):
+        controller = WholeBodyController(params, FlatTerrain(), WbcConfig(torque_speed_envelope=envelope))
+        q, v = _nominal_state(controller, params)
+        g, Jc, f = _static_forces(controller.robot, q)
+        knee = 2  # LF_KFE (JOINT_NAMES order)
+        static = (g - Jc.T @ f)[controller.v_joint]
+        v[controller.v_joint[knee]] = np.sign(static[knee]) * 7.0  # rad/s
+        lift = 10.0  # m/s^2
+        target = _target_at(controller, q, f.reshape(4, 3) * (1 + lift / STANDARD_GRAVITY))
+        target = dataclasses.replace(target, base_acc=np.array([0.0, 0.0, lift]))
+        res = out[envelope] = controller.compute(q, v, target)
+        assert res.ok, res.status
+        low, high = controller.torque_limits.limits(controller.measure(q, v, target))
+        assert np.all(res.tau >= low - 1e-9) and np.all(res.tau <= high + 1e-9)
+    drive_left = 120 * (1 - 7.0 / 7.5)  # N m
+    assert abs(out[True].tau[knee]) <= drive_left + 1e-9 < abs(out[False].tau[knee]) - 2.0
 
 
 def test_forced_solver_failures_hold_decayed_torques_and_never_nan(monkeypatch):
