@@ -34,8 +34,9 @@ class ExpertPolicy(WbcPolicy):
         reference: Trajectory | None = None,
     ):
         super().__init__(env, wbc_config, reference)
-        # the MPC assumes the terrain's friction, as the WBC and the TO do
-        self.mpc = FeedbackMpc(self.env.robot, self.reference, mpc_config or MpcConfig(mu=self.env.terrain.friction))
+        # the MPC assumes the terrain's friction, as the WBC and the TO do, and the env's drives
+        default = MpcConfig(mu=self.env.terrain.friction, torque_speed_envelope=self.env.envelopes is not None)
+        self.mpc = FeedbackMpc(self.env.robot, self.reference, mpc_config or default)
         self.update_every = max(1, round(1.0 / (self.mpc.config.update_rate_hz * self.env.control_dt)))
         self.predictions: list = []  # (t0, x*) of every update, for plots (thesis Fig. 3.3)
 

@@ -68,6 +68,7 @@ from controllers.qp_terms import FRICTION_FACETS, VariableLayout
 from controllers.reference import ControlReference
 from wl_envs.constants import GRAVITY_W
 from wl_envs.errors import ConfigError
+from wl_envs.robot.actuators import dc_motor_envelopes
 from wl_envs.robot.params import LEGS, RobotParams
 from wl_envs.robot.pin_model import PinRobot
 from wl_envs.rotations import matrix_to_euler
@@ -92,6 +93,10 @@ class MpcConfig:
             default: the bounds hold at the reference's IK posture, not the measured one, and
             leave the MPC less room than the WBC's soft torque limits, so tracking gets worse
             with them (most on the Gap).
+        torque_speed_envelope: with ``torque_limits``, the limits are the drives' DC-motor
+            torque–speed envelope (`wl_envs.robot.actuators.dc_motor_envelopes`) at the
+            reference's joint speeds (the IK's, the speeds the plan predicts; the MPC's state
+            holds no joint speeds), times ``torque_margin``; False: ``torque_margin tau_max``.
         eps: OSQP's absolute and relative tolerance.  max_iter: OSQP's iteration cap.
         polish: OSQP's solution polishing (an exact solve on the detected active set).
     """
@@ -110,6 +115,7 @@ class MpcConfig:
     f_max: float = 1500.0
     torque_limits: bool = False
     torque_margin: float = 0.95
+    torque_speed_envelope: bool = True
     eps: float = 1e-4
     max_iter: int = 400
     polish: bool = False
@@ -265,6 +271,7 @@ class FeedbackMpc:
         self.inertia_B = np.array(robot.data.Ig.inertia)  # about the CoM, base axes [kg m^2]
         self.com_B = pin.centerOfMass(robot.model, robot.data, q) - q[0:3]  # CoM offset from the base origin [m]
         self.wheel_radius = params.wheel_radius
+        self.params = params
         self._tau_max = params.joint_torque_limits
         self.N = cfg.n_knots
         step = _srb_step_linearization(self.mass, self.inertia_B, self.com_B, cfg.knot_dt)
@@ -286,7 +293,12 @@ class FeedbackMpc:
         constraints = [SrbDynamics(N, NX, NU), ForceCones(N, len(LEGS), cfg.mu, cfg.f_max / F_SCALE, FRICTION_FACETS)]
         if cfg.torque_limits:
             torque_map, torque_offset = _leg_torque_maps(robot, self.reference)
-            constraints.append(LegTorqueLimits(N, torque_map, torque_offset, cfg.torque_margin * self._tau_max))
+            if cfg.torque_speed_envelope:
+                low, high = dc_motor_envelopes(self.params).limits(self.reference.joint_vel)
+            else:
+                low, high = -self._tau_max, self._tau_max
+            limits = (cfg.torque_margin * low, cfg.torque_margin * high)
+            constraints.append(LegTorqueLimits(N, torque_map, torque_offset, *limits))
         qp = SparseQpAssembler(self.layout, N, costs, constraints)
         self.nz, self.n_rows = self.layout.size, qp.n_rows  # the QP's variables and rows
         self._Q = costs[0].Q  # the Riccati recursion's weights are the QP's

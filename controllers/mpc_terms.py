@@ -193,13 +193,19 @@ class ForceCones:
 
 
 class LegTorqueLimits:
-    """Per knot and leg, its joint torques ``tau = g_leg + T_leg f`` within ``+-limit`` [N m];
+    """Per knot and leg, its joint torques ``tau = g_leg + T_leg f`` within (lower, upper) [N m];
     T_leg = -J_c,leg^T and g_leg (the legs' own weight) at the reference's IK posture at each
-    interval's midpoint (`controllers.mpc._leg_torque_maps`)."""
+    interval's midpoint (`controllers.mpc._leg_torque_maps`). `lower`, `upper`: Shape (16,), or
+    (n reference samples, 16) for limits that change along the reference (a torque–speed
+    envelope at the reference's joint speeds), read at each interval's midpoint."""
 
-    def __init__(self, n_knots: int, torque_map: np.ndarray, torque_offset: np.ndarray, limit: np.ndarray):
+    def __init__(
+        self, n_knots: int, torque_map: np.ndarray, torque_offset: np.ndarray, lower: np.ndarray, upper: np.ndarray
+    ):
         self.n = n_knots
-        self.map, self.offset, self.limit = torque_map, torque_offset, limit
+        self.map, self.offset = torque_map, torque_offset
+        shape = (len(torque_offset), torque_offset.shape[1] * torque_offset.shape[2])
+        self.lower, self.upper = np.broadcast_to(lower, shape), np.broadcast_to(upper, shape)
         self.n_wheels, self.n_joints = torque_map.shape[1], torque_map.shape[2]
         self.n_rows = n_knots * self.n_wheels * self.n_joints
 
@@ -214,7 +220,7 @@ class LegTorqueLimits:
     def values(self, step: MpcStep) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         tmap = self.map[step.mid] * F_SCALE  # (N, wheels, joints, 3): tau_leg = g_leg + map f_leg
         g = self.offset[step.mid].reshape(self.n, -1)
-        return tmap.reshape(-1), (-self.limit[None, :] - g).reshape(-1), (self.limit[None, :] - g).reshape(-1)
+        return tmap.reshape(-1), (self.lower[step.mid] - g).reshape(-1), (self.upper[step.mid] - g).reshape(-1)
 
 
 # -- assembly ----------------------------------------------------------------------------------

@@ -122,3 +122,28 @@ def test_a_scenario_friction_reaches_the_mpc_and_the_wbc():
     policy = ExpertPolicy(gym.make("wl_envs/Drive-v0", friction=0.5))
     assert policy.mpc.config.mu == 0.5 and policy.wbc.config.mu == 0.5
     assert ExpertPolicy(gym.make("wl_envs/Drive-v0")).mpc.config.mu == 0.8
+
+
+def test_mpc_torque_limits_follow_the_envelope_at_the_reference_joint_speeds():
+    """With torque limits on, the MPC's leg-torque rows are bounded by margin x the DC envelope
+    at the reference's joint speeds (less driving torque where the plan turns a joint fast),
+    with the env's drives; by margin x the constant caps on an ideal-actuator env."""
+    from controllers.mpc_terms import LegTorqueLimits
+    from wl_envs.robot.actuators import dc_motor_envelopes
+
+    limits = {}
+    for ideal in (False, True):
+        env = WheeledLeggedEnv("TrotForward", ideal_actuators=ideal)
+        policy = ExpertPolicy(env, mpc_config=MpcConfig(torque_limits=True, torque_speed_envelope=not ideal))
+        (rows,) = [c for c in policy.mpc.qp.constraints if isinstance(c, LegTorqueLimits)]
+        limits[ideal] = rows.lower, rows.upper
+        x = _reference_state(policy.reference, 0.5)
+        assert policy.mpc.update(0.5, x)
+    margin = MpcConfig().torque_margin
+    ref = policy.reference
+    low, high = dc_motor_envelopes(env.robot).limits(ref.joint_vel)
+    assert np.allclose(limits[False][0], margin * low) and np.allclose(limits[False][1], margin * high)
+    caps = env.robot.joint_torque_limits
+    assert np.allclose(limits[True][1], margin * caps) and np.allclose(limits[True][0], -margin * caps)
+    # the reference turns some leg joint fast enough that less than the cap is left
+    assert (np.minimum(-limits[False][0], limits[False][1]) < margin * caps - 1.0).any()
