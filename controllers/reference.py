@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from controllers.wbc import WbcTarget
-from planners.ik import JointTrajectory
+from planners.ik import JointTrajectory, wheel_normals
 from planners.to.splines import hermite
 from wl_envs.robot.params import RobotParams
 from wl_envs.rotations import euler_rate_to_angular_velocity, euler_to_matrix
@@ -46,7 +46,9 @@ class ControlReference:
         base_R: Shape (N, 3, 3): R_WB.
         base_omega, base_alpha: Shape (N, 3): angular velocity and acceleration in W.
         wheel_centre, wheel_centre_vel, wheel_centre_acc: Shape (N, 4, 3).
-        normal: Shape (N, 4, 3): the planner's terrain normal at each wheel's contact point.
+        normal: Shape (N, 4, 3): the direction from each contact point to its wheel centre
+            (`planners.ik.wheel_normals`: the planner's terrain normal in contact, the lift-off
+            normal turning into the touch-down normal in a swing).
         wheel_force: Shape (N, 4, 3): contact forces on the robot [N].
         contact: Shape (N, 4) bool.
         joint_pos, joint_vel, joint_acc: Shape (N, 16): the IK's joint trajectory.
@@ -92,13 +94,15 @@ class ControlReference:
         omega = euler_rate_to_angular_velocity(euler, euler_rate)
         alpha = np.gradient(omega, dt, axis=0)
         contact_pos, contact_vel, contact_acc = _hermite_resample(tr.t, tr.wheel_pos, tr.wheel_vel, t)
-        normal = terrain.normal_smooth(contact_pos[..., 0], contact_pos[..., 1])
-        centre = contact_pos + params.wheel_radius * normal
         force = np.stack([np.interp(t, tr.t, tr.wheel_force[:, k // 3, k % 3]) for k in range(12)], axis=-1).reshape(
             n, 4, 3
         )
         idx = np.clip(np.floor(t / (tr.t[1] - tr.t[0]) + 1e-9).astype(int), 0, len(tr.t) - 1)
         contact = tr.contact[idx].astype(bool)
+        # the IK's convention: the terrain normal in contact, a blend of the lift-off and the
+        # touch-down normals in a swing (the terrain under a swinging wheel does not touch it)
+        normal = wheel_normals(t, contact_pos, contact, terrain)
+        centre = contact_pos + params.wheel_radius * normal
         q, dq, ddq = _hermite_resample(joints.t, joints.q, joints.dq, t)
         return cls(
             dt=float(dt),
