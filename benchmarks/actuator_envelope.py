@@ -1,12 +1,12 @@
 """Does the drives' torque–speed envelope alone break today's motions, and what does each
 hardware-like condition do? WBC-only (`baselines.wbc_only`), one episode from ``reset(seed=0)``:
 
-1. every scenario: nominal, ``Actuator(envelope="dc")`` and ``Actuator(envelope=None)``, both
-   with no delay, no lag and strength 1, so that the envelope is the only difference;
-2. TrotForward and Drive: the full `hardware` composition for generator seeds 0..N-1 (with
-   the DC envelope and with constant caps), and each of its drawn conditions alone.
+1. every scenario: nominal (the env's drives on their DC-motor envelope, the default) and
+   ``ideal_actuators=True`` (constant caps), so that the envelope is the only difference;
+2. TrotForward and Drive: the full `hardware` composition for generator seeds 0..N-1 (on the
+   DC envelope and on ideal actuators), and each of its drawn conditions alone.
 
-Writes results/actuator_envelope.json. Usage: python benchmarks/actuator_envelope.py [--seeds N]
+Writes results/actuator_envelope.json. Usage: python benchmarks/actuator_envelope.py [--seeds N] [--out PATH]
 """
 
 from __future__ import annotations
@@ -59,8 +59,7 @@ def measure(env) -> dict:
         "steps": steps,
         "max_leg_speed_rad_s": top,
     }
-    if "actuator_saturated_total" in info:
-        out["saturated_fraction"] = info["actuator_saturated_total"] / (16 * steps)
+    out["saturated_fraction"] = info["envelope_saturated_total"] / (16 * steps)  # the env's envelope
     return out
 
 
@@ -77,7 +76,7 @@ def alone(name: str, scenario: str, full: gym.Env) -> gym.Env:
         return ModelMismatch(env, m["payload_kg"], m["payload_com_B"], list(m["link_mass_scale"].values()))
     if name == "actuator":
         a = p["actuator"]
-        return Actuator(env, a["lag_s"], a["delay_s"], a["strength"], envelope="dc")
+        return Actuator(env, a["lag_s"], a["delay_s"], a["strength"])
     if name == "state_estimate":
         return StateEstimate(env, seed=p["state_estimate"]["seed"])
     return Latency(env, p["latency"]["delay_s"])
@@ -86,6 +85,8 @@ def alone(name: str, scenario: str, full: gym.Env) -> gym.Env:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5, help="generator seeds of the hardware composition")
+    out = Path(__file__).resolve().parents[1] / "results" / "actuator_envelope.json"
+    parser.add_argument("--out", type=Path, default=out, help="the JSON written (default: %(default)s)")
     args = parser.parse_args()
     rows = []
 
@@ -94,22 +95,20 @@ def main() -> None:
         print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items() if k != "params"}))
 
     for name in SCENARIOS:
-        record({"scenario": name, "condition": "nominal", **measure(gym.make(f"wl_envs/{name}-v0"))})
-        for envelope in ("dc", None):
-            env = Actuator(gym.make(f"wl_envs/{name}-v0"), lag_s=0.0, delay_s=0.0, envelope=envelope)
-            record({"scenario": name, "condition": f"envelope_{envelope or 'none'}", **measure(env)})
+        record({"scenario": name, "condition": "envelope_dc", **measure(gym.make(f"wl_envs/{name}-v0"))})
+        env = gym.make(f"wl_envs/{name}-v0", ideal_actuators=True)
+        record({"scenario": name, "condition": "envelope_none", **measure(env)})
     for name in HARDWARE_SCENARIOS:
         for seed in range(args.seeds):
-            for envelope in (None, "dc"):
-                full = hardware(gym.make(f"wl_envs/{name}-v0"), np.random.default_rng(seed), envelope=envelope)
-                row = {"scenario": name, "condition": f"hardware_{envelope or 'none'}", "rng_seed": seed}
+            for ideal in (True, False):
+                full = hardware(gym.make(f"wl_envs/{name}-v0", ideal_actuators=ideal), np.random.default_rng(seed))
+                row = {"scenario": name, "condition": f"hardware_{'none' if ideal else 'dc'}", "rng_seed": seed}
                 record({**row, **measure(full), "params": condition_params(full)})
             for part in ("terrain", "friction", "model", "actuator", "state_estimate", "latency"):
                 env = alone(part, name, full)  # the DC-envelope composition's draws, one at a time
                 record({"scenario": name, "condition": f"only_{part}", "rng_seed": seed, **measure(env)})
-    out = Path(__file__).resolve().parents[1] / "results" / "actuator_envelope.json"
-    out.write_text(json.dumps(rows, indent=1) + "\n")
-    print(f"wrote {out}")
+    args.out.write_text(json.dumps(rows, indent=1) + "\n")
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -26,14 +26,24 @@ def _recorded_problems(n_ticks=240, every=40):
 
 @pytest.mark.parametrize("solver", [s for s in QP_SOLVERS if s != "daqp"])
 def test_solvers_agree_with_daqp(solver):
+    """Same optimum (objective to 1e-6, relative), same accelerations and same net contact
+    force. The forces themselves may differ along the internal force between two wheels in
+    contact, a direction the cost barely sees once friction rows are active: OSQP's 1e-5
+    tolerance leaves up to ~4 N there (TrotForward, the WBC's QPs on the DC envelope; the
+    objective differs by 3e-3 out of 3262)."""
     if solver == "proxsuite":
         pytest.importorskip("proxsuite")
+    nv = 22  # the WBC's x = (qdd, f): 22 accelerations, then 3 force components per wheel
     for p in _recorded_problems():
         ref = solve_qp(p, "daqp")
         other = solve_qp(p, solver)
         assert ref.ok and other.ok, (ref.status, other.status)
+        cost = [0.5 * r.x @ p.H @ r.x + p.g @ r.x for r in (ref, other)]
+        assert abs(cost[1] - cost[0]) <= 1e-6 * abs(cost[0]), f"{solver}'s optimum differs from daqp's"
         scale = np.abs(ref.x).max()
-        assert np.abs(other.x - ref.x).max() <= 1e-3 * scale, f"{solver} differs from daqp"
+        assert np.abs(other.x[:nv] - ref.x[:nv]).max() <= 1e-3 * scale, f"{solver}'s accelerations differ"
+        net = [r.x[nv:].reshape(-1, 3).sum(axis=0) for r in (ref, other)]
+        assert np.abs(net[1] - net[0]).max() <= 1e-3 * scale, f"{solver}'s net contact force differs"
         eq = p.eq
         assert np.abs(p.A[eq] @ ref.x - p.l[eq]).max() <= 1e-8  # daqp holds the equalities exactly
 
