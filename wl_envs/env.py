@@ -648,7 +648,17 @@ class WheeledLeggedEnv(gym.Env):
 
     # -- pickling --------------------------------------------------------------------------------
     # the runtime attributes of an episode; the rest is rebuilt from the constructor's arguments
-    _RUNTIME = ("_step_count", "_fell", "_diverged", "_terminal", "_log_qpos", "_log_force", "_log_joint", "_log_len")
+    _RUNTIME = (
+        "_step_count",
+        "_fell",
+        "_diverged",
+        "_terminal",
+        "_log_qpos",
+        "_log_force",
+        "_log_joint",
+        "_log_len",
+        "_envelope_cut_total",
+    )
 
     def __getstate__(self):
         """The constructor's arguments, the whole `MjData` (every input of ``mj_step``: state,
@@ -674,6 +684,8 @@ class WheeledLeggedEnv(gym.Env):
             raise ConfigError("the pickled simulation does not match the env rebuilt from its arguments")
         self.model, self.data = data.model, data
         self._warnings = tuple(self.data.warning[int(w)] for w in _DIVERGENCE_WARNINGS)  # live views
+        if self.envelopes is not None:
+            self._forcerange = self.model.actuator_forcerange  # the copied model's rows
         for k, v in state["runtime"].items():
             setattr(self, k, v)
         if state["rng"] is not None:

@@ -5,7 +5,8 @@ rows are the contact point's acceleration (finite differences); each task's mini
 motion it asks for; the MPC's dynamics rows hold along its local model's rollout, its force
 cones admit what the cone admits, its costs vanish at their targets; and the assembled WBC and
 MPC matrices are the ones the code before the composition built at recorded states
-(``data/qp_reference.npz``, made by ``data/make_qp_reference.py`` at c81b2a9)."""
+(``data/qp_reference.npz``, made by ``data/make_qp_reference.py`` at c81b2a9, with constant
+torque caps and the TrotForward reference shipped then, ``data/TrotForward_792d824``)."""
 
 from __future__ import annotations
 
@@ -48,6 +49,7 @@ from wl_envs.robot.indices import JOINT_NAMES, LEG_JOINT_SLOTS
 from wl_envs.robot.params import LEGS, default_robot_params
 from wl_envs.scenarios import make_scenario
 from wl_envs.terrain import FlatTerrain
+from wl_envs.trajectory import Trajectory
 
 REFERENCE = np.load(Path(__file__).parent / "data" / "qp_reference.npz")
 QP_FIELDS = ("H", "g", "lo", "hi", "A", "l", "u", "eq", "soft")
@@ -269,7 +271,9 @@ def _recorded(prefix):
 def test_assembled_wbc_qp_equals_the_one_before_the_composition(key):
     _, name, _ = key.split("/")
     wbc = WholeBodyController(
-        default_robot_params(), make_scenario(name).terrain, WbcConfig(mu=float(REFERENCE[f"wbc/{name}/mu"]))
+        default_robot_params(),
+        make_scenario(name).terrain,
+        WbcConfig(mu=float(REFERENCE[f"wbc/{name}/mu"]), torque_speed_envelope=False),  # as recorded
     )
     target = WbcTarget(**{f.name: REFERENCE[f"{key}/target/{f.name}"] for f in fields(WbcTarget)})
     wbc.compute(REFERENCE[f"{key}/q"], REFERENCE[f"{key}/v"], target)
@@ -387,7 +391,9 @@ def test_mpc_costs_vanish_at_their_targets_and_sum_in_the_hessian():
 
 @pytest.fixture(scope="module")
 def trot_policy():
-    return ExpertPolicy(WheeledLeggedEnv("TrotForward"))
+    """The expert on the TrotForward reference the MPC's matrices were recorded with."""
+    reference = Trajectory.load(Path(__file__).parent / "data" / "TrotForward_792d824.npz")
+    return ExpertPolicy(WheeledLeggedEnv("TrotForward"), reference=reference)
 
 
 @pytest.mark.parametrize("key", _recorded("mpc/"))
@@ -401,7 +407,8 @@ def test_assembled_mpc_qp_equals_the_one_before_the_composition(key, trot_policy
         return real(self, P, q, A, l, u, **kwargs)
 
     monkeypatch.setattr(osqp.OSQP, "setup", recording)
-    mpc = FeedbackMpc(trot_policy.env.robot, trot_policy.reference, MpcConfig(torque_limits=bool(int(torque_limits))))
+    config = MpcConfig(torque_limits=bool(int(torque_limits)), torque_speed_envelope=False)  # as recorded
+    mpc = FeedbackMpc(trot_policy.env.robot, trot_policy.reference, config)
     assert mpc.update(float(t), REFERENCE[f"{key}/x"])
     for name in ("P", "A"):
         for part in ("indices", "indptr"):

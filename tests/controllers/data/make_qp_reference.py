@@ -1,8 +1,9 @@
 """Regenerate ``qp_reference.npz``: the WBC's and the MPC's QP matrices at recorded states.
 
 The stored file was made with the code before the QPs were assembled from task and constraint
-objects (commit c81b2a9); `tests/controllers/test_qp_terms.py` checks that today's assembly
-gives the same matrices. Rerun only for an intended change of a QP:
+objects (commit c81b2a9: constant torque caps, the references shipped then; TrotForward's is
+kept as ``TrotForward_792d824``); `tests/controllers/test_qp_terms.py` checks that today's
+assembly gives the same matrices with those caps and that reference. Rerun only for an intended change of a QP:
 ``python tests/controllers/data/make_qp_reference.py``.
 """
 
