@@ -17,6 +17,7 @@ against the robot's limits (`RobotParams.joint_velocity_limit`, `wheel_velocity_
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -53,18 +54,6 @@ class JointTrajectory:
 
 
 _SAMPLE_KEYS = ("base_pos", "base_vel", "base_euler", "base_euler_rate", "wheel_pos", "wheel_vel", "contact")
-
-
-@dataclass
-class _Samples:
-    t: np.ndarray
-    base_pos: np.ndarray
-    base_vel: np.ndarray
-    base_euler: np.ndarray
-    base_euler_rate: np.ndarray
-    wheel_pos: np.ndarray
-    wheel_vel: np.ndarray
-    contact: np.ndarray
 
 
 JOINT_CLASSES = ("HAA", "HFE", "KFE", "WHEEL")
@@ -198,7 +187,7 @@ def solve_ik_samples(
     """`solve_ik` on any increasing time grid `t` [s]: `sample` maps base_pos, base_vel,
     base_euler, base_euler_rate (N, 3), wheel_pos, wheel_vel (N, 4, 3) and contact (N, 4) to
     their values at `t` (a `TOResult.sample`, for one, on the 0.01 s grid)."""
-    trajectory = _Samples(np.asarray(t, float), *(np.asarray(sample[k]) for k in _SAMPLE_KEYS))
+    trajectory = SimpleNamespace(t=np.asarray(t, float), **{k: np.asarray(sample[k]) for k in _SAMPLE_KEYS})
     robot = PinRobot.from_params(robot_params)
     model = robot.model
     n = len(trajectory.t)
