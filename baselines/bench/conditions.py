@@ -101,7 +101,8 @@ CONDITIONS: dict[str, Condition] = {
         Condition("low_friction", "terrain friction 0.5 in simulation, 0.8 in the plan", wrap=_low_friction),
         Condition(
             "actuator",
-            "transport delay 0-25 ms, torque lag 0-2.3 ms, strength x0.9-1.1 (on the env's DC-motor torque-speed envelope)",
+            "transport delay 0-25 ms, torque lag 0-2.3 ms, strength x0.9-1.1 "
+            "(on the env's DC-motor torque-speed envelope)",
             wrap=_sampled("sample_actuator"),
         ),
         Condition("latency", "the controller reads the state 0-5 ms late", wrap=_sampled("sample_latency")),
