@@ -247,6 +247,9 @@ def _start_two_workers(out: Path, wait_for: int, **popen) -> subprocess.Popen:
            "--references", "to", "--conditions", "nominal,push", "--seeds", "4", "--workers", "2", "--no-figures",
            "--out", str(out)]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    # a terminal's SIGINT disposition: launched in the background (``cmd &``), pytest and its
+    # children inherit SIGINT ignored, and Python then installs no KeyboardInterrupt handler
+    popen.setdefault("preexec_fn", lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **popen)
     deadline = time.time() + 120
     while len(list((out / "episodes").glob("*.json"))) < wait_for and time.time() < deadline:
