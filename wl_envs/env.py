@@ -261,7 +261,6 @@ class WheeledLeggedEnv(gym.Env):
         self.ideal_actuators = bool(ideal_actuators)
         self.envelopes = None if self.ideal_actuators else dc_motor_envelopes(self.robot)
         if self.envelopes is not None:
-            self._env_stall, self._env_cap, self._env_w0 = self.envelopes.per_joint()
             # the actuators' forcerange rows in joint order (pd mode saturates through them)
             self._forcerange = self.model.actuator_forcerange
             self._act_of_joint = self.index.actuator if not identity else np.arange(16)
@@ -486,13 +485,8 @@ class WheeledLeggedEnv(gym.Env):
         return obs, reward, fell, False, info
 
     def _envelope_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """(lowest, highest) torque [N m] of the 16 drives at the joints' current speeds (joint
-        order; `DriveEnvelopes.limits` written out for speed)."""
-        stall, cap = self._env_stall, self._env_cap
-        u = self.data.qvel[self.index.qvel_joint] / self._env_w0
-        low = np.maximum(np.minimum(stall * (-1.0 - u), 0.0), -cap)
-        high = np.minimum(np.maximum(stall * (1.0 - u), 0.0), cap)
-        return low, high
+        """(lowest, highest) torque [N m] of the 16 drives at the joints' current speeds (joint order)."""
+        return self.envelopes.limits(self.data.qvel[self.index.qvel_joint])
 
     def _terminated_step(self):
         """A step after termination: the terminal observation again, reward 0, no physics."""

@@ -28,6 +28,7 @@ torque is available up to 40 (1 - 1/1.5) = 13.3 rad/s (1.0 m/s at the 0.075 m ra
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -94,16 +95,24 @@ class DriveEnvelopes:
     def per_joint(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(stall, cap, no_load_speed), each shape (16,), in action order
         (`wl_envs.robot.indices.JOINT_NAMES`)."""
+        return tuple(a.copy() for a in self._per_joint)
+
+    @cached_property
+    def _per_joint(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         wheel = np.isin(np.arange(16), WHEEL_JOINT_SLOTS)
         return tuple(
             np.where(wheel, getattr(self.wheel, f), getattr(self.leg, f)) for f in ("stall", "cap", "no_load_speed")
         )
 
     def limits(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lowest, highest) torque [N m] of the 16 joints at their `speed` [rad/s] (action order)."""
-        stall, cap, w0 = self.per_joint()
+        """(lowest, highest) torque [N m] of the 16 joints at their `speed` [rad/s] (action order).
+        On every physics step of the env and every WBC tick: the per-joint arrays are cached and
+        the clips written as minimum/maximum (cheaper than np.clip with array bounds)."""
+        stall, cap, w0 = self._per_joint
         u = np.asarray(speed, dtype=float) / w0
-        return np.clip(stall * (-1.0 - u), -cap, 0.0), np.clip(stall * (1.0 - u), 0.0, cap)
+        low = np.maximum(np.minimum(stall * (-1.0 - u), 0.0), -cap)
+        high = np.minimum(np.maximum(stall * (1.0 - u), 0.0), cap)
+        return low, high
 
 
 def dc_motor_envelopes(robot: RobotParams, stall_over_cap: float = STALL_OVER_CAP) -> DriveEnvelopes:
