@@ -261,6 +261,7 @@ class WheeledLeggedEnv(gym.Env):
         self.ideal_actuators = bool(ideal_actuators)
         self.envelopes = None if self.ideal_actuators else dc_motor_envelopes(self.robot)
         if self.envelopes is not None:
+            self._env_cap = self.envelopes.per_joint()[1]  # [N m], joint order: which bounds are tighter than a cap
             # the actuators' forcerange rows in joint order (pd mode saturates through them)
             self._forcerange = self.model.actuator_forcerange
             self._act_of_joint = self.index.actuator if not identity else np.arange(16)
