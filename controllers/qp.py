@@ -87,6 +87,10 @@ def _proxsuite(p: QpProblem) -> QpResult:
     u_in = np.concatenate([p.u[~eq], np.minimum(p.hi, INF)])
     qp = proxsuite.proxqp.dense.QP(n, int(eq.sum()), len(l_in))
     qp.settings.eps_abs = 1e-7
+    # its default infeasibility thresholds (1e-4) declared a feasible WBC QP (TrotForward, tick 200
+    # of `tests/controllers/test_qp.py`) primal infeasible after 30 iterations; 1e-8 solves it
+    # in 35, within 2e-7 of daqp
+    qp.settings.eps_primal_inf = qp.settings.eps_dual_inf = 1e-8
     t0 = time.perf_counter()
     qp.init(p.H, p.g, p.A[eq], p.l[eq], A_in, l_in, u_in)
     qp.solve()

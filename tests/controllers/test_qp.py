@@ -30,14 +30,23 @@ def test_solvers_agree_with_daqp(solver):
     force. The forces themselves may differ along the internal force between two wheels in
     contact, a direction the cost barely sees once friction rows are active: OSQP's 1e-5
     tolerance leaves up to ~4 N there (TrotForward, the WBC's QPs on the DC envelope; the
-    objective differs by 3e-3 out of 3262)."""
+    objective differs by 3e-3 out of 3262). Where daqp needs its soft rows (the torque limits;
+    the other solvers make them hard), the others must report the hard problem infeasible."""
     if solver == "proxsuite":
         pytest.importorskip("proxsuite")
     nv = 22  # the WBC's x = (qdd, f): 22 accelerations, then 3 force components per wheel
+    agreed = 0
     for p in _recorded_problems():
         ref = solve_qp(p, "daqp")
         other = solve_qp(p, solver)
-        assert ref.ok and other.ok, (ref.status, other.status)
+        assert ref.ok, ref.status
+        soft = p.soft
+        slack = np.maximum(np.maximum(p.A[soft] @ ref.x - p.u[soft], p.l[soft] - p.A[soft] @ ref.x), 0.0).max(initial=0)
+        if slack > 1e-3:  # daqp needed its soft rows (torque limits): hard, the problem has no solution
+            assert not other.ok, f"{solver} solved a QP whose torque rows daqp could only meet with {slack} N m slack"
+            continue
+        assert other.ok, other.status
+        agreed += 1
         cost = [0.5 * r.x @ p.H @ r.x + p.g @ r.x for r in (ref, other)]
         assert abs(cost[1] - cost[0]) <= 1e-6 * abs(cost[0]), f"{solver}'s optimum differs from daqp's"
         scale = np.abs(ref.x).max()
@@ -46,6 +55,7 @@ def test_solvers_agree_with_daqp(solver):
         assert np.abs(net[1] - net[0]).max() <= 1e-3 * scale, f"{solver}'s net contact force differs"
         eq = p.eq
         assert np.abs(p.A[eq] @ ref.x - p.l[eq]).max() <= 1e-8  # daqp holds the equalities exactly
+    assert agreed >= 4  # of the 6 recorded ticks
 
 
 def test_unknown_solver_lists_the_valid_ones():
