@@ -16,7 +16,7 @@ import pinocchio as pin
 from controllers.mpc import FeedbackMpc, MpcConfig
 from controllers.policy import WbcPolicy
 from controllers.wbc import WbcConfig, WbcTarget
-from wl_envs.constants import GRAVITY_W
+from wl_envs.robot.control_model import ControlModel
 from wl_envs.rotations import euler_to_matrix
 from wl_envs.trajectory import Trajectory
 
@@ -32,11 +32,11 @@ class ExpertPolicy(WbcPolicy):
         mpc_config: MpcConfig | None = None,
         wbc_config: WbcConfig | None = None,
         reference: Trajectory | None = None,
+        model: ControlModel | None = None,
     ):
-        super().__init__(env, wbc_config, reference)
-        # the MPC assumes the terrain's friction, as the WBC and the TO do, and the env's drives
-        default = MpcConfig(mu=self.env.terrain.friction, torque_speed_envelope=self.env.envelopes is not None)
-        self.mpc = FeedbackMpc(self.env.robot, self.reference, mpc_config or default)
+        super().__init__(env, wbc_config, reference, model)
+        # the MPC believes what the IK and the WBC believe (`self.control_model`)
+        self.mpc = FeedbackMpc(self.control_model, self.reference, mpc_config)
         self.update_every = max(1, round(1.0 / (self.mpc.config.update_rate_hz * self.env.control_dt)))
         self.predictions: list = []  # (t0, x*) of every update, for plots (thesis Fig. 3.3)
 
@@ -69,7 +69,7 @@ class ExpertPolicy(WbcPolicy):
         return WbcTarget(
             base_pos=xs[0:3],
             base_vel=xs[6:9],
-            base_acc=force.sum(axis=0) / mpc.mass + GRAVITY_W,
+            base_acc=force.sum(axis=0) / mpc.mass + self.control_model.gravity_W,
             base_R=euler_to_matrix(xs[3:6]),
             base_omega=xs[9:12],
             base_alpha=np.linalg.solve(I_W, moment),

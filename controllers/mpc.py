@@ -66,10 +66,9 @@ from controllers.mpc_terms import (
 )
 from controllers.qp_terms import FRICTION_FACETS, VariableLayout
 from controllers.reference import ControlReference
-from wl_envs.constants import GRAVITY_W
 from wl_envs.errors import ConfigError
-from wl_envs.robot.actuators import dc_motor_envelopes
-from wl_envs.robot.params import LEGS, RobotParams
+from wl_envs.robot.control_model import ControlModel
+from wl_envs.robot.params import LEGS
 from wl_envs.robot.pin_model import PinRobot
 from wl_envs.rotations import matrix_to_euler
 
@@ -87,16 +86,17 @@ class MpcConfig:
         w_pos, w_rot, w_vel, w_omega: state tracking weights per axis [1/m^2, 1/rad^2, ...].
         w_terminal: factor on the last knot's state weights.
         w_force: force tracking weight per (100 N)^2.  w_acc: base acceleration weight [(m/s^2)^-2].
-        mu: friction coefficient.  f_max: largest normal force [N].
+        f_max: largest normal force [N] (the friction coefficient and the torque limits are the
+            `ControlModel`'s).
         torque_limits: bound each leg's joint torques, ``|g_leg - J_c,leg^T f| <= torque_margin
             tau_max``, with the contact Jacobian at the IK's posture of the reference. Off by
             default: the bounds hold at the reference's IK posture, not the measured one, and
             leave the MPC less room than the WBC's soft torque limits, so tracking gets worse
             with them (most on the Gap).
-        torque_speed_envelope: with ``torque_limits``, the limits are the drives' DC-motor
-            torque–speed envelope (`wl_envs.robot.actuators.dc_motor_envelopes`) at the
-            reference's joint speeds (the IK's, the speeds the plan predicts; the MPC's state
-            holds no joint speeds), times ``torque_margin``; False: ``torque_margin tau_max``.
+            With the model's torque–speed envelope (``ControlModel.envelope``) the limits are
+            the drives' envelope at the reference's joint speeds (the IK's, the speeds the plan
+            predicts; the MPC's state holds no joint speeds), times ``torque_margin``; with
+            constant caps ``torque_margin tau_max``.
         eps: OSQP's absolute and relative tolerance.  max_iter: OSQP's iteration cap.
         polish: OSQP's solution polishing (an exact solve on the detected active set).
     """
@@ -111,11 +111,9 @@ class MpcConfig:
     w_terminal: float = 2.0
     w_force: float = 1.0
     w_acc: float = 1.0
-    mu: float = 0.8
     f_max: float = 1500.0
     torque_limits: bool = False
     torque_margin: float = 0.95
-    torque_speed_envelope: bool = True
     eps: float = 1e-4
     max_iter: int = 400
     polish: bool = False
@@ -210,7 +208,9 @@ def _leg_torque_maps(robot: PinRobot, reference: ControlReference) -> tuple[np.n
     return maps, offsets
 
 
-def _srb_step_linearization(mass: float, inertia_B: np.ndarray, com_B: np.ndarray, h: float) -> ca.Function:
+def _srb_step_linearization(
+    mass: float, inertia_B: np.ndarray, com_B: np.ndarray, gravity_W: np.ndarray, h: float
+) -> ca.Function:
     """casadi: (x, u, r) -> (F, dF/dx, dF/du) of one RK4 step of length h of the single rigid body,
     u the forces in units of F_SCALE held over the step, r the four contact points (12,) [m].
 
@@ -239,7 +239,7 @@ def _srb_step_linearization(mass: float, inertia_B: np.ndarray, com_B: np.ndarra
         com = xx[0:3] + R @ c_B
         moment = sum(ca.cross(r[3 * i : 3 * i + 3] - com, f[i]) for i in range(4))
         moment -= ca.cross(w, R @ (I_B @ (R.T @ w)))
-        acc = (f[0] + f[1] + f[2] + f[3]) / mass + ca.DM(GRAVITY_W)
+        acc = (f[0] + f[1] + f[2] + f[3]) / mass + ca.DM(gravity_W)
         return ca.vertcat(xx[6:9], euler_rate, acc, R @ (I_B_inv @ (R.T @ moment)))
 
     k1 = rhs(x)
@@ -258,23 +258,22 @@ class FeedbackMpc:
     `ForceCones` and, with ``torque_limits``, `LegTorqueLimits`.
     """
 
-    def __init__(self, params: RobotParams, reference: ControlReference, config: MpcConfig | None = None):
+    def __init__(self, model: ControlModel, reference: ControlReference, config: MpcConfig | None = None):
+        if not isinstance(model, ControlModel):
+            raise ConfigError(
+                f"FeedbackMpc needs a ControlModel (wl_envs.robot.control_model), got {type(model).__name__}; "
+                "build one with ControlModel(params, friction) or ControlModel.from_env(env)"
+            )
         self.config = cfg = config or MpcConfig()
+        self.control_model = model
         self.reference = reference
-        self.mass = params.total_mass
-        robot = PinRobot.from_params(params)
-        q = pin.neutral(robot.model)
-        q[2] = params.nominal_base_height
-        for k, leg in enumerate(LEGS):
-            q[robot.q_joint[4 * k : 4 * k + 3]] = params.nominal_leg_angles(leg)
-        pin.ccrba(robot.model, robot.data, q, np.zeros(robot.model.nv))
-        self.inertia_B = np.array(robot.data.Ig.inertia)  # about the CoM, base axes [kg m^2]
-        self.com_B = pin.centerOfMass(robot.model, robot.data, q) - q[0:3]  # CoM offset from the base origin [m]
-        self.wheel_radius = params.wheel_radius
-        self.params = params
-        self._tau_max = params.joint_torque_limits
+        self.mass = model.mass
+        self.inertia_B = np.array(model.inertia_B)  # about the CoM, base axes [kg m^2]
+        self.com_B = np.array(model.com_B)  # CoM offset from the base origin [m]
+        self.wheel_radius = model.wheel_radius
+        robot = model.pin_robot()
         self.N = cfg.n_knots
-        step = _srb_step_linearization(self.mass, self.inertia_B, self.com_B, cfg.knot_dt)
+        step = _srb_step_linearization(self.mass, self.inertia_B, self.com_B, model.gravity_W, cfg.knot_dt)
         self._linearize = compiled(step.map(self.N))
         self.qp = self._build_qp(robot)
         self.reset()
@@ -290,13 +289,15 @@ class FeedbackMpc:
             ForceTracking(cfg.w_force, NU),
             BaseAcceleration(cfg.w_acc, S),
         )
-        constraints = [SrbDynamics(N, NX, NU), ForceCones(N, len(LEGS), cfg.mu, cfg.f_max / F_SCALE, FRICTION_FACETS)]
+        cones = ForceCones(N, len(LEGS), self.control_model.friction, cfg.f_max / F_SCALE, FRICTION_FACETS)
+        constraints = [SrbDynamics(N, NX, NU), cones]
         if cfg.torque_limits:
             torque_map, torque_offset = _leg_torque_maps(robot, self.reference)
-            if cfg.torque_speed_envelope:
-                low, high = dc_motor_envelopes(self.params).limits(self.reference.joint_vel)
+            envelopes = self.control_model.envelopes
+            if envelopes is not None:
+                low, high = envelopes.limits(self.reference.joint_vel)
             else:
-                low, high = -self._tau_max, self._tau_max
+                low, high = -self.control_model.torque_limits, self.control_model.torque_limits
             limits = (cfg.torque_margin * low, cfg.torque_margin * high)
             constraints.append(LegTorqueLimits(N, torque_map, torque_offset, *limits))
         qp = SparseQpAssembler(self.layout, N, costs, constraints)
@@ -456,7 +457,7 @@ def simulate_srb(
     [s], contact points from the plan. Returns (times (n,), states (n, 12))."""
     ref = mpc.reference
     every = max(1, round(1.0 / (mpc.config.update_rate_hz * dt)))
-    step = _srb_step_linearization(mpc.mass, mpc.inertia_B, mpc.com_B, dt)
+    step = _srb_step_linearization(mpc.mass, mpc.inertia_B, mpc.com_B, mpc.control_model.gravity_W, dt)
 
     n = round(duration / dt) + 1
     xs = np.zeros((n, NX))

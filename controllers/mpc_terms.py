@@ -164,7 +164,7 @@ class ForceCones:
     (`friction_polygon`) about the vertical with coefficient mu."""
 
     def __init__(self, n_knots: int, n_wheels: int, mu: float, fz_max: float, facets: int):
-        self.n, self.n_wheels = n_knots, n_wheels
+        self.n, self.n_wheels, self.mu = n_knots, n_wheels, mu
         per = 3 + facets
         self.n_rows = n_knots * n_wheels * per
         pyramid = friction_polygon(np.array([0.0, 0.0, 1.0]), mu, facets)

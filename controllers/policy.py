@@ -18,6 +18,7 @@ from controllers.reference import ControlReference
 from controllers.wbc import WbcConfig, WbcTarget, WholeBodyController
 from planners.ik import solve_ik
 from wl_envs.errors import ConfigError
+from wl_envs.robot.control_model import ControlModel
 from wl_envs.trajectory import Trajectory
 
 
@@ -35,12 +36,20 @@ class WbcPolicy:
     Subclasses provide `target(k, q, v)`, the WBC target at control step k for the measured
     pinocchio state (q, v). Actions are torques over the limits (the env's torque mode).
     `reference` replaces the env's reference as what the controller tracks (e.g. a learned
-    trajectory); the env still scores against its own.
+    trajectory); the env still scores against its own. `model` replaces what the controller
+    believes about the robot and its world (`wl_envs.robot.control_model.ControlModel`; default:
+    ``ControlModel.from_env(env)``).
     """
 
     name = "wbc"
 
-    def __init__(self, env, wbc_config: WbcConfig | None = None, reference: Trajectory | None = None):
+    def __init__(
+        self,
+        env,
+        wbc_config: WbcConfig | None = None,
+        reference: Trajectory | None = None,
+        model: ControlModel | None = None,
+    ):
         base = unwrap_env(env)
         if base.action_mode != "torque":
             raise ConfigError(
@@ -50,14 +59,17 @@ class WbcPolicy:
         # what the controller tracks: the env's reference unless told otherwise (the episode is
         # scored against the env's reference either way)
         self.trajectory = reference if reference is not None else base.reference
-        self.joints = solve_ik(self.trajectory, base.robot, base.terrain)
+        # what every component believes (IK, WBC and, in the expert, the MPC): by default the
+        # env's robot, its terrain's friction and its drives (`ControlModel.from_env`)
+        self.control_model = model if model is not None else ControlModel.from_env(base)
+        if not isinstance(self.control_model, ControlModel):
+            raise ConfigError(f"model must be a ControlModel, got {type(self.control_model).__name__}")
+        params = self.control_model.params
+        self.joints = solve_ik(self.trajectory, params, base.terrain)
         self.reference = ControlReference.from_trajectory(
-            self.trajectory, self.joints, base.terrain, base.robot, base.control_dt
+            self.trajectory, self.joints, base.terrain, params, base.control_dt
         )
-        # the WBC assumes the terrain's friction and the env's drives (the DC-motor envelope
-        # unless the env's actuators are ideal)
-        cfg = wbc_config or WbcConfig(mu=base.terrain.friction, torque_speed_envelope=base.envelopes is not None)
-        self.wbc = WholeBodyController(base.robot, base.terrain, cfg)
+        self.wbc = WholeBodyController(self.control_model, base.terrain, wbc_config)
         self.robot = self.wbc.robot
         self.reset()
 

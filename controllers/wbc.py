@@ -17,7 +17,7 @@ assembled from one object per task and constraint (`controllers.wbc_terms`, stac
 - torque limits ``low <= M_j qdd + h_j - J_c,j^T f <= high`` [N m], *soft*: when the static
   need exceeds the limit the QP gives slack instead of failing, and the torques are clipped;
   (low, high) is the drives' torque–speed envelope at the measured joint speeds
-  (`WbcConfig.torque_speed_envelope`, the env's DC-motor model) or ``+-tau_max``.
+  (the `ControlModel`'s, as the env's DC-motor model) or ``+-tau_max`` (``envelope=False``).
 
 Tasks (weighted least squares): base linear and angular acceleration (PD on the reference +
 feed-forward), swing-wheel centre acceleration (PD + feed-forward), contact forces (the
@@ -55,11 +55,10 @@ from controllers.wbc_terms import (
     WheelSpinTask,
 )
 from wl_envs.errors import ConfigError
-from wl_envs.robot.actuators import dc_motor_envelopes
 from wl_envs.robot.builder import BASE_BODY
+from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.indices import LEG_JOINT_SLOTS, WHEEL_JOINT_SLOTS
-from wl_envs.robot.params import RobotParams
-from wl_envs.robot.pin_model import PinRobot, skew
+from wl_envs.robot.pin_model import skew
 from wl_envs.terrain import Terrain
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -76,16 +75,13 @@ class WbcConfig:
         w_base, w_base_rot, w_swing, w_posture, w_wheel: task weights (on accelerations).
         w_force: contact-force task weight [1/N^2 relative to (m/s^2)^-2].
         w_reg: qdd regularization.
-        mu: friction coefficient of the pyramid.  f_max: largest normal force [N].
+        f_max: largest normal force [N] (the friction coefficient and the torque limits are the
+            `ControlModel`'s).
         late_touchdown_m: a wheel the reference puts in contact is treated as in the air while
             its measured clearance exceeds this [m] (late touchdown).
         early_touchdown_m: a wheel the reference has descending in the air is treated as in
             contact once its clearance is below this [m] (early touchdown).
         torque_decay: factor applied to the last good torques on each failed tick.
-        torque_speed_envelope: bound the torques by the drives' DC-motor torque–speed envelope
-            (`wl_envs.robot.actuators.dc_motor_envelopes` of the robot) at the measured joint
-            speeds, as the env's actuators do; False: the constant caps (±80 N m legs, ±40 N m
-            wheels), for an env made with ``ideal_actuators=True``.
         solver: one of `controllers.qp.QP_SOLVERS`.
     """
 
@@ -105,16 +101,14 @@ class WbcConfig:
     w_wheel: float = 1e-3
     w_force: float = 1e-4
     w_reg: float = 1e-5
-    mu: float = 0.8
     f_max: float = 1500.0
     late_touchdown_m: float = 0.02
     early_touchdown_m: float = 0.003
     torque_decay: float = 0.9
-    torque_speed_envelope: bool = True
     solver: str = "daqp"
 
     def __post_init__(self):
-        for name in ("mu", "f_max", "w_base", "w_reg"):
+        for name in ("f_max", "w_base", "w_reg"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"WbcConfig.{name} must be > 0, got {getattr(self, name)!r}")
 
@@ -184,18 +178,25 @@ def effective_contact(
 
 
 class WholeBodyController:
-    """The QP above, for the robot of `params` on `terrain` (its normals orient the pyramids).
+    """The QP above, for the robot the `ControlModel` describes (its rigid bodies, friction and
+    torque limits) on `terrain` (its normals orient the pyramids).
 
     `tasks`, `constraints` and `bounds` are the terms (`controllers.wbc_terms`) in the order the
     assembler sums and stacks them; `layout` the decision vector, ``qdd`` (nv) then ``f``
     (3 per wheel).
     """
 
-    def __init__(self, params: RobotParams, terrain: Terrain, config: WbcConfig | None = None):
-        self.params = params
+    def __init__(self, model: ControlModel, terrain: Terrain, config: WbcConfig | None = None):
+        if not isinstance(model, ControlModel):
+            raise ConfigError(
+                f"WholeBodyController needs a ControlModel (wl_envs.robot.control_model), got {type(model).__name__}; "
+                "build one with ControlModel(params, friction) or ControlModel.from_env(env)"
+            )
+        self.control_model = model
+        self.params = model.params
         self.terrain = terrain
         self.config = cfg = config or WbcConfig()
-        self.robot = PinRobot.from_params(params)
+        self.robot = model.pin_robot()
         m = self.robot.model
         self.model, self.data = m, self.robot.data
         self.base_frame = m.getFrameId(BASE_BODY, pin.FrameType.BODY)
@@ -205,7 +206,7 @@ class WholeBodyController:
         self.v_wheel = self.v_joint[WHEEL_JOINT_SLOTS]
         self.q_leg = self.robot.q_joint[LEG_JOINT_SLOTS]
         self.damping = np.asarray(m.damping).copy()
-        self.tau_max = params.joint_torque_limits
+        self.tau_max = np.array(model.torque_limits)
         self._zero_v = np.zeros(m.nv)
         n_wheels = len(self.wheel_frame)
         self.layout = VariableLayout(qdd=m.nv, f=3 * n_wheels)
@@ -219,12 +220,12 @@ class WholeBodyController:
             AccelerationRegularization(m.nv, cfg.w_reg),
             ContactForceTask(3 * n_wheels, cfg.w_force),
         )
-        self.envelopes = dc_motor_envelopes(params) if cfg.torque_speed_envelope else None
+        self.envelopes = model.envelopes
         self.torque_limits = TorqueLimits(self.v_joint, self.tau_max, self.envelopes)
         self.constraints = (
             FloatingBaseDynamics(m.joints[1].nv),  # the free flyer's velocities come first in v
             RollingContact(),
-            *(FrictionCone(k, cfg.mu, cfg.f_max, FRICTION_FACETS) for k in wheels),
+            *(FrictionCone(k, model.friction, cfg.f_max, FRICTION_FACETS) for k in wheels),
             self.torque_limits,
         )
         self.bounds = (AirborneWheels(),)

@@ -14,6 +14,7 @@ from wl_envs.errors import PlanningError, WlEnvsError
 from wl_envs.files import check_writable
 from wl_envs.robot.params import default_robot_params
 from wl_envs.scenarios import SCENARIOS, make_scenario
+from wl_envs.trajectory import Trajectory
 
 CHECK_DT_RANGE = (0.001, 0.04)  # [s]: finer than the TO's knots, at most the coarse check's grid
 
@@ -40,21 +41,33 @@ def _check_dt(value: str) -> float:
     return x
 
 
-def _solve_one(name: str, out: Path, config: TOConfig, check_dt: float, plot: bool, verbose: bool) -> bool:
+def _solve_one(
+    name: str,
+    out: Path,
+    config: TOConfig,
+    check_dt: float,
+    plot: bool,
+    verbose: bool,
+    initial_guess: Path | None = None,
+) -> bool:
     scenario = make_scenario(name)
+    guess = Trajectory.load(initial_guess) if initial_guess is not None else None
     try:
-        result = plan(scenario, config=config, verbose=verbose)
+        result = plan(scenario, config=config, verbose=verbose, initial_guess=guess)
     except PlanningError as e:
         print(f"{name}: FAILED ({e.status}): {e}")
         return False
     fine = feasibility_report(result, check_dt)
     coarse = feasibility_report(result, 0.04)
     result.trajectory.meta["feasibility"] = {f"dt_{check_dt}": fine, "dt_0.04": coarse}
+    # where IPOPT started: the gait's heuristic, or the trajectory given (its file name)
+    result.trajectory.meta["initial_guess"] = "heuristic" if initial_guess is None else Path(initial_guess).name
     path = result.trajectory.save(out)
     st = result.stats
     ok = passes(fine)
     print(
-        f"{name}: {st['status']}, {st['iterations']} iterations, solve {st['solve_time_s']:.2f} s "
+        f"{name}: {st['status']}{' (accepted at the cap: checked)' if st.get('accepted_at_cap') else ''}, "
+        f"{st['iterations']} iterations, solve {st['solve_time_s']:.2f} s "
         f"(build {st['build_time_s']:.1f} s), {st['n_variables']} variables, {st['n_constraints']} constraints"
     )
     print(
@@ -93,6 +106,12 @@ def main(argv: list[str] | None = None) -> int:
         help="plan with this factor times the robot's mass (0.5: the thesis's half-mass plans; default 1)",
     )
     parser.add_argument("--relaxed", action="store_true", help="plan with the thesis's coarse TO (relaxed_config)")
+    parser.add_argument(
+        "--initial-guess",
+        type=Path,
+        default=None,
+        help="start IPOPT from this Trajectory (.npz, of the same gait; one SCENARIO only) instead of the heuristic",
+    )
     parser.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     args = parser.parse_args(argv)
     if args.all == (args.scenario is not None):
@@ -112,6 +131,13 @@ def main(argv: list[str] | None = None) -> int:
         problem = check_writable(args.out)
         if problem:
             parser.error(f"argument --out: cannot write the trajectory to {str(args.out)!r}: {problem}")
+    if args.initial_guess is not None:
+        if args.all:
+            parser.error("--initial-guess is for one SCENARIO")
+        try:
+            Trajectory.load(args.initial_guess)
+        except (OSError, WlEnvsError) as e:
+            parser.error(f"argument --initial-guess: cannot read a Trajectory from {str(args.initial_guess)!r}: {e}")
     mass = None if args.mass_scale == 1.0 else args.mass_scale * default_robot_params().total_mass
     config = (relaxed_config if args.relaxed else TOConfig)(max_cpu_time=args.max_cpu_time, mass=mass)
     try:
@@ -122,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
             ]
             print(f"{sum(results)}/{len(results)} scenarios solved")
             return 0 if all(results) else 1
-        return 0 if _solve_one(args.scenario, args.out, config, args.check_dt, args.plot, args.verbose) else 1
+        ok = _solve_one(args.scenario, args.out, config, args.check_dt, args.plot, args.verbose, args.initial_guess)
+        return 0 if ok else 1
     except WlEnvsError as e:
         print(f"wl-plan: {e}", file=sys.stderr)
         return 2

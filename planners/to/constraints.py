@@ -69,18 +69,22 @@ def _contact_midpoints(nlp: NlpFormulation, i: int) -> Iterator[tuple]:
 
 
 def dynamics(nlp: NlpFormulation) -> None:
-    """Single-rigid-body dynamics (eqs. 2.6-2.7) at the collocation points, scaled by m g."""
+    """Single-rigid-body dynamics (eqs. 2.6-2.7) at the collocation points, scaled by m g: the
+    `ControlModel`'s body, as the MPC's (`controllers.mpc`): its composite inertia about the CoM
+    c = r + R c_B, the moments of the contact forces about c; the base acceleration stands for the
+    CoM's (the MPC's approximation: they differ by the rotation of c_B, 6.9 cm long)."""
     m, inertia_B, scale = nlp.mass, nlp.inertia, nlp.mass * STANDARD_GRAVITY
     for t in nlp.grid(nlp.config.dynamics_dt):
         pos, _, acc, eul, erate, eacc = nlp.base_at(t)
+        R = rotation_matrix(eul)
+        com = pos + R @ nlp.com_B
         total_f, total_tau = 0, 0
         for i in range(len(LEGS)):
             f = nlp.wheel_force_at(i, t, window=(t, t))
             p, _, _ = nlp.wheel_motion_at(i, t, window=(t, t))
             total_f = total_f + f
-            total_tau = total_tau + ca.cross(p - pos, f)
+            total_tau = total_tau + ca.cross(p - com, f)
         omega, domega = nlp.angular_velocity(eul, erate, eacc)
-        R = rotation_matrix(eul)
         inertia_W = R @ inertia_B @ R.T
         linear = m * acc - total_f - m * GRAVITY_W
         angular = inertia_W @ domega + ca.cross(omega, inertia_W @ omega) - total_tau
@@ -213,6 +217,56 @@ def swing_clearance(nlp: NlpFormulation) -> None:
             node += n
 
 
+def wheel_clearance(nlp: NlpFormulation) -> None:
+    """The whole wheel, not only its lowest point, above the terrain in swing.
+
+    The other families treat a wheel as its contact point; a swinging wheel is a disc of radius r
+    in the plane of the base's heading d. Its lower rim at angle a from the bottom point p is
+    (p + r sin(a) d, p_z + r (1 - cos a)), and the rim clears the terrain where
+    ``p_z + r (1 - cos a) - h(p + (r sin a + sign(a) dx) d) >= dz`` at the angles
+    `TOConfig.wheel_clearance_angles` (a = 0: the bottom point itself, no margin), at the points
+    `joint_speed_points_swing` of every swing polynomial short of the touch-down. The margins
+    (dx, dz) = `TOConfig.wheel_clearance_margin` cover the smoothed surface's rounding of a sharp
+    edge and the controllers' lag behind the swing; on a level rim (h constant) the rows with
+    a != 0 ask p_z >= dz - r (1 - cos a), at most 6.4 mm (a = 35 deg), which a swing passes
+    within a few hundredths of a second of its lift-off: they bind near a rise in the terrain.
+    Measured on Stairs: dx = 0.06 m is three edge widths of the smoothed step (95 % of its height):
+    with 0.04 m the plan passed the step's edge within 1 mm and the expert's tracked front wheel
+    struck it (1.5 kN, knee at 8 rad/s); with dz = 0.01 m the plan cleared it by 12 mm and the
+    tracked wheel, 13 mm below its plan at 3 m/s, still touched it (1.2 kN, 8.5 rad/s).
+
+    Without it the shipped Stairs plan drove the front wheels 4.7 cm into the step's riser
+    (the fine grid's ``wheel_clearance``), and the expert's leg joints passed their speed limit
+    in the impact. No rows on flat terrain: nothing rises there.
+    """
+    if nlp.terrain.kind == "flat":
+        return
+    cfg, r, h = nlp.config, nlp.robot.wheel_radius, nlp.terrain.height_smooth
+    dx, dz = cfg.wheel_clearance_margin
+    angles = np.radians(cfg.wheel_clearance_angles)
+    for i in range(len(LEGS)):
+        P, V = nlp.motion[i]
+        for poly in nlp.motion_polys(i):
+            if nlp.wheels[i].contact[poly.phase]:
+                continue
+            last = poly.index == poly.count - 1
+            for f in cfg.joint_speed_points_swing:
+                if last and f >= 1.0:
+                    continue  # the touch-down: the wheel is on the surface there
+                k, d = poly.node, poly.duration
+                p, _, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
+                frac = poly.f0 + f * (poly.f1 - poly.f0)
+                yaw = nlp.base_pose_at(poly.start + f * d, nlp.time_window(i, poly.phase, frac, frac))[1][2]
+                heading = ca.vertcat(ca.cos(yaw), ca.sin(yaw))
+                rows = []
+                for a in angles:
+                    reach = r * np.sin(a) + np.sign(a) * dx
+                    at = p[:2] + reach * heading
+                    margin = dz if a != 0 else 0.0
+                    rows.append(p[2] + r * (1 - np.cos(a)) - h(at[0], at[1]) - margin)
+                nlp.add("wheel_clearance", ca.vertcat(*rows), 0.0, np.inf)
+
+
 def joint_speed_terms(nlp: NlpFormulation) -> list:
     """Per point of the `joint_speed` family (see there): (leg rates (HAA, HFE, KFE) [rad/s], the
     wheel's rolling speed [m/s]) as casadi expressions, built once per NLP (the `joint_rate` cost
@@ -295,6 +349,7 @@ CONSTRAINTS: dict[str, ConstraintFamily] = {
     "friction": friction,
     "traction": traction,
     "swing_clearance": swing_clearance,
+    "wheel_clearance": wheel_clearance,
     "hip_torque": hip_torque,
     "joint_speed": joint_speed,
 }

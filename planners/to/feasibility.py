@@ -10,13 +10,15 @@ expressions), and reports the largest violation of each:
 family             unit      violation
 =================  ========  =================================================================
 dynamics_linear    m g       |m a - sum f - m g| / (m g)
-dynamics_angular   m g 0.3m  |I dw + w x I w - sum (p - r) x f| / (0.3 m g)
+dynamics_angular   m g 0.3m  |I dw + w x I w - sum (p - c) x f| / (0.3 m g), c = r + R c_B the CoM
 terrain            m         |z - h(x, y)| of wheels in contact (the planner's surface)
 rolling            m/s       |v . l| of wheels in contact (l: lateral axis of the contact frame)
 unilateral         N         max(0, -f . n)
 friction           N         max(0, |f . t| - mu f . n, |f . l| - mu f . n)
 traction           N         max(0, |f . t| - tau_max / r)
 swing_force        N         |f| of wheels in the air
+wheel_clearance    m         depth of a swinging wheel's disc (radius r, in the heading's plane,
+                             centre r above the contact point) in the simulated (sharp) terrain
 kinematic_range    m         distance outside the box around the nominal contact point
 hip_torque         N m       max(0, |moment of f about the HAA / HFE axis| - fraction tau_max)
 leg_joint_speed    rad/s     max(0, |q_dot| - limit, |dq / dt| - limit) of the leg joints after IK
@@ -48,6 +50,7 @@ DEFAULT_TOLERANCES = {
     "friction": 2.0,
     "traction": 2.0,
     "swing_force": 1e-9,
+    "wheel_clearance": 0.002,
     "kinematic_range": 0.03,
     "hip_torque": 8.0,  # N m over the planned bound (0.9 tau_max): still within the real limit
     "leg_joint_speed": 0.0,  # rad/s over the real limit (the plan keeps 10 % off it at its points)
@@ -83,6 +86,7 @@ def check(
     box,
     hip_torque_limit: float | None = None,
     speeds: bool = False,
+    com_B=(0.0, 0.0, 0.0),
 ) -> dict[str, float]:
     """Largest violation of each family (see the module table) over the sampled times.
 
@@ -95,10 +99,12 @@ def check(
         hip_torque_limit: the bound of the hip_torque family [N m] (None: not checked).
         speeds: check the joint speeds after IK (leg_joint_speed, wheel_spin); `sample` may then
             hold its times under "t" (they only integrate the wheel angles).
+        com_B: the CoM's offset from the base origin, base axes [m] (the moments are about it).
     """
     R = euler_to_matrix(sample["base_euler"])
-    out = _dynamics(sample, R, mass, inertia)
+    out = _dynamics(sample, R, mass, inertia, np.asarray(com_B, dtype=float))
     out |= _contact(sample, terrain, robot, mu)
+    out["wheel_clearance"] = _wheel_clearance(sample, terrain, robot)
     out["kinematic_range"] = _kinematic_range(sample, R, robot, box)
     if hip_torque_limit is not None:
         out["hip_torque"] = _hip_torque(sample, R, robot, hip_torque_limit)
@@ -121,8 +127,8 @@ def _worst(values: np.ndarray, mask: np.ndarray) -> float:
     return float(np.max(np.where(mask, values, 0.0), initial=0.0))
 
 
-def _dynamics(sample: dict, R: np.ndarray, mass: float, inertia: np.ndarray) -> dict[str, float]:
-    """Single-rigid-body residuals: linear over m g, angular over 0.3 m g [m]."""
+def _dynamics(sample: dict, R: np.ndarray, mass: float, inertia: np.ndarray, com_B: np.ndarray) -> dict[str, float]:
+    """Single-rigid-body residuals: linear over m g, angular (about the CoM r + R c_B) over 0.3 m g [m]."""
     r, acc = sample["base_pos"], sample["base_acc"]
     eul, rate, eacc = sample["base_euler"], sample["base_euler_rate"], sample["base_euler_acc"]
     p, f = sample["wheel_pos"], sample["wheel_force"]
@@ -130,7 +136,8 @@ def _dynamics(sample: dict, R: np.ndarray, mass: float, inertia: np.ndarray) -> 
     domega = angular_acceleration(eul, rate, eacc)
     I_W = R @ inertia @ np.swapaxes(R, 1, 2)
     linear = mass * acc - f.sum(axis=1) - mass * GRAVITY_W
-    torque = np.cross(p - r[:, None, :], f).sum(axis=1)
+    com = r + np.einsum("nij,j->ni", R, com_B)
+    torque = np.cross(p - com[:, None, :], f).sum(axis=1)
     Iw = np.einsum("nij,nj->ni", I_W, omega)
     angular = np.einsum("nij,nj->ni", I_W, domega) + np.cross(omega, Iw) - torque
     mg = mass * STANDARD_GRAVITY
@@ -161,6 +168,25 @@ def _contact(sample: dict, terrain, robot, mu: float) -> dict[str, float]:
         "traction": _worst(np.maximum(np.abs(ft) - robot.max_traction_force, 0.0), contact),
         "swing_force": _worst(np.linalg.norm(f, axis=-1), ~contact),
     }
+
+
+def wheel_disc_depth(wheel_pos: np.ndarray, yaw: np.ndarray, terrain, radius: float, points: int = 41) -> np.ndarray:
+    """How deep each wheel's disc reaches into the terrain's simulated surface `terrain.height` [m]
+    (<= 0: clear). The disc has radius `radius`, lies in the vertical plane of the heading
+    (cos yaw, sin yaw, 0) and touches `wheel_pos` (N, 4, 3) with its lowest point; its lower rim is
+    sampled at `points` points (a heightfield meets the lower rim first). Shape (N, 4)."""
+    d = np.linspace(-radius, radius, points)
+    rim = radius - np.sqrt(radius**2 - d**2)  # rim height over the bottom point
+    heading = np.stack([np.cos(yaw), np.sin(yaw)], -1)[:, None, None, :]  # (N, 1, 1, 2)
+    at = wheel_pos[..., None, :2] + d[None, None, :, None] * heading  # (N, 4, P, 2)
+    ground = np.asarray(terrain.height(at[..., 0], at[..., 1]), dtype=float)
+    return (ground - (wheel_pos[..., 2:3] + rim)).max(axis=-1)
+
+
+def _wheel_clearance(sample: dict, terrain, robot) -> float:
+    """Depth of the swinging wheels' discs in the simulated terrain (`wheel_disc_depth`) [m]."""
+    depth = wheel_disc_depth(sample["wheel_pos"], sample["base_euler"][:, 2], terrain, robot.wheel_radius)
+    return _worst(np.maximum(depth, 0.0), ~sample["contact"])
 
 
 def _kinematic_range(sample: dict, R: np.ndarray, robot, box) -> float:
@@ -204,6 +230,7 @@ def feasibility_report(result, dt: float = 0.01) -> dict[str, float]:
         (nlp.config.box_low, nlp.config.box_high),
         nlp.config.hip_torque_fraction * nlp.robot.leg_torque_limit if "hip_torque" in nlp.config.constraints else None,
         speeds="joint_speed" in nlp.config.constraints,
+        com_B=nlp.com_B,
     )
 
 

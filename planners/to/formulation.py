@@ -33,7 +33,9 @@ from planners.to.costs import COSTS
 from planners.to.splines import active, euler_rates_matrix, hermite, piecewise
 from planners.to.variables import VariableLayout
 from wl_envs.constants import STANDARD_GRAVITY
+from wl_envs.errors import ConfigError
 from wl_envs.gaits import ContactSchedule
+from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.params import LEGS, RobotParams
 from wl_envs.scenarios import Scenario
 
@@ -63,6 +65,9 @@ class TOConfig:
             or down plans wheel positions the legs cannot reach (the IK fails).
         swing_clearance: least height of a swing's middle node over its lift-off and touch-down
             heights and over the terrain below it.
+        wheel_clearance_angles, wheel_clearance_margin: the `wheel_clearance` family's angles
+            on the wheel's lower rim from its bottom point [deg] and its horizontal and vertical
+            margins (dx, dz) [m] (see `planners.to.constraints.wheel_clearance`).
         max_switch_shift: how far each switch between phases may move from its initial time
             (0.02 s: the gaits keep 0.04 s or more between the swings of different wheels, so
             no shift turns an all-wheel rolling phase into a flight phase).
@@ -89,7 +94,9 @@ class TOConfig:
             contact polynomials' middle and end suffice there). Each point is a few hundred
             expression nodes: IPOPT's setup takes the longer (TrotForward: 2614 -> 3542 rows).
         costs: weights of the regularizing costs (see `planners.to.costs.COSTS`).
-        mass, inertia: the planner's model; None takes the robot's total mass and base inertia.
+        mass, inertia: override the `ControlModel`'s total mass [kg] and composite inertia
+            (principal moments, [kg m^2]) in the plan (the half-mass references); None: the
+            model's.
         max_iter, max_cpu_time, tol: IPOPT limits.
     """
 
@@ -100,6 +107,8 @@ class TOConfig:
     box_low: tuple[float, float, float] = (-0.15, -0.08, -0.05)
     box_high: tuple[float, float, float] = (0.15, 0.08, 0.15)
     swing_clearance: float = 0.05
+    wheel_clearance_angles: tuple[float, ...] = (-80.0, -60.0, -35.0, 0.0, 35.0, 60.0, 80.0)
+    wheel_clearance_margin: tuple[float, float] = (0.06, 0.02)
     hip_torque_fraction: float = 0.9
     joint_speed_fraction: float = 0.9
     joint_speed_points_swing: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
@@ -161,10 +170,11 @@ def relaxed_config(**overrides) -> RelaxedTOConfig:
 
     `hip_torque` is dropped too: it is this project's addition (the thesis's TO bounds no joint
     torque; see `planners.to.constraints.hip_torque`), and the relaxed references mirror the
-    thesis's. `joint_speed`, also an addition, is kept: a relaxed reference is a motion the robot's
-    joints can make, whatever its dynamics. Everything else -- the contact splines, the box, the
-    swing clearance, the switch bounds, the costs, IPOPT's limits -- is the default config's. Plans
-    are marked ``source: "relaxed"``.
+    thesis's. `joint_speed` and `wheel_clearance`, also additions, are kept: a relaxed reference is
+    a motion the robot's joints can make with wheels that clear the terrain, whatever its
+    dynamics. Everything else -- the contact splines, the box, the swing clearance, the switch
+    bounds, the costs, IPOPT's limits -- is the default config's. Plans are marked
+    ``source: "relaxed"``.
 
     Measured on the seven registered scenarios (the shipped ``relaxed`` references): all converge
     with these settings unchanged; their largest linear dynamics violation on the 0.01 s grid is
@@ -218,19 +228,35 @@ class NlpFormulation:
 
     After construction: `layout` (the decision vector), `w0`, `lbw`, `ubw`, `g`, `lbg`, `ubg`,
     `g_families` (a name per constraint row), `f` (cost), and `evaluate` (a casadi Function
-    (w, t) -> sampled motion, used for the output and the feasibility check).
+    (w, t) -> sampled motion, used for the output and the feasibility check). `model` is what the
+    plan believes of the robot (`wl_envs.robot.control_model.ControlModel`: its mass, composite
+    inertia and CoM, and friction, as the MPC's); default: the robot with the terrain's friction.
     """
 
-    def __init__(self, scenario: Scenario, robot: RobotParams, schedule: ContactSchedule, guess, config: TOConfig):
+    def __init__(
+        self,
+        scenario: Scenario,
+        robot: RobotParams,
+        schedule: ContactSchedule,
+        guess,
+        config: TOConfig,
+        model: ControlModel | None = None,
+    ):
         unknown = set(config.constraints) - set(ALL_CONSTRAINTS)
         if unknown:
             raise ValueError(f"unknown constraint(s) {sorted(unknown)}; valid: {list(ALL_CONSTRAINTS)}")
         self.scenario, self.robot, self.config, self.schedule = scenario, robot, config, schedule
         self.terrain = scenario.terrain
         self.T = scenario.duration
-        self.mass = config.mass if config.mass is not None else robot.total_mass
-        self.inertia = np.diag(config.inertia if config.inertia is not None else robot.base_inertia)
-        self.mu = self.terrain.friction
+        if model is None:
+            model = ControlModel(robot, self.terrain.friction)
+        elif model.params != robot:
+            raise ConfigError("NlpFormulation got a robot and a ControlModel of another robot")
+        self.model = model
+        self.mass = config.mass if config.mass is not None else model.mass
+        self.inertia = np.diag(config.inertia) if config.inertia is not None else np.array(model.inertia_B)
+        self.com_B = np.array(model.com_B)  # the CoM's offset from the base origin [m]
+        self.mu = model.friction
         self.f_scale = self.mass * STANDARD_GRAVITY / 4
         self.f_max = robot.max_traction_force
         self.nominal_contact_B = [

@@ -3,7 +3,9 @@
 
 `plan(scenario)` builds the NLP from the gait's smart initialization (or a given Trajectory or
 decision vector), solves it, and raises `PlanningError` (with IPOPT's status and the last
-iterate) when IPOPT does not report success.
+iterate) when IPOPT does not report success -- unless it stopped at its iteration or CPU cap on
+an iterate that meets the constraints and passes the 0.01 s check: that plan is returned, flagged
+``accepted_at_cap`` in its stats and metadata.
 """
 
 from __future__ import annotations
@@ -16,9 +18,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from planners.to.feasibility import feasibility_report, passes
 from planners.to.formulation import NlpFormulation, TOConfig
 from planners.to.initialization import guess_from_trajectory, heuristic_guess
 from wl_envs.errors import ConfigError, PlanningError
+from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.params import RobotParams, default_robot_params
 from wl_envs.scenarios import Scenario, make_scenario
 from wl_envs.trajectory import DT, FORMAT_VERSION, Trajectory
@@ -139,6 +143,7 @@ def plan(
     initial_guess: Trajectory | np.ndarray | None = None,
     verbose: bool = False,
     multipliers: tuple[np.ndarray, np.ndarray] | None = None,
+    model: ControlModel | None = None,
 ) -> TOResult:
     """Solve the TO of `scenario`.
 
@@ -155,16 +160,24 @@ def plan(
             in its primal-dual warm-start mode (`WARM_START_OPTIONS`). A primal guess alone gains
             little: IPOPT pushes a start on or near its bounds back into the interior and restarts its
             barrier parameter, so most of the guess is lost.
+        model: what the controllers believe (`wl_envs.robot.control_model.ControlModel`): its
+            robot, friction, mass, composite inertia and CoM (default: `robot` with the terrain's
+            friction; passing `robot` and a model of another robot is an error).
     """
     if isinstance(scenario, str):
         scenario = make_scenario(scenario)
+    if model is not None:
+        if robot is not None and robot != model.params:
+            raise ConfigError("plan() got a robot and a ControlModel of another robot; pass one of them")
+        robot = model.params
     robot = robot or default_robot_params()
+    model = model or ControlModel(robot, scenario.terrain.friction)
     config = config or TOConfig()
     check_reachable(scenario)
     mass = config.mass if config.mass is not None else robot.total_mass
     guess, schedule = _guess(scenario, robot, mass, initial_guess)
     t0 = time.perf_counter()
-    nlp = NlpFormulation(scenario, robot, schedule, guess, config)
+    nlp = NlpFormulation(scenario, robot, schedule, guess, config, model=model)
     build_s = time.perf_counter() - t0
     w0 = _initial_point(nlp, initial_guess)
     options = _options(config, verbose)
@@ -180,6 +193,11 @@ def plan(
     st = solver.stats()
     w = np.asarray(sol["x"]).ravel()
     stats = _solve_stats(nlp, sol, st, solve_s, build_s + setup_s)
+    lam_g, lam_x = (np.asarray(sol[k]).ravel() for k in ("lam_g", "lam_x"))
+    if not st["success"] and _acceptable_at_cap(nlp, w, scenario, robot, mass, stats):
+        stats["accepted_at_cap"] = True
+        trajectory = to_trajectory(nlp, w, scenario, robot, mass, stats)
+        return TOResult(trajectory, w, nlp.layout.describe(), stats, nlp, lam_g, lam_x)
     if not st["success"]:
         raise PlanningError(
             f"IPOPT did not solve {scenario.name}: {st['return_status']} after {st['iter_count']} iterations "
@@ -189,8 +207,28 @@ def plan(
             stats=stats,
         )
     trajectory = to_trajectory(nlp, w, scenario, robot, mass, stats)
-    lam_g, lam_x = (np.asarray(sol[k]).ravel() for k in ("lam_g", "lam_x"))
     return TOResult(trajectory, w, nlp.layout.describe(), stats, nlp, lam_g, lam_x)
+
+
+CAP_STATUSES = ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
+"""IPOPT's words for a solve stopped by `TOConfig.max_iter` or `max_cpu_time`."""
+
+
+def _acceptable_at_cap(nlp: NlpFormulation, w: np.ndarray, scenario, robot, mass: float, stats: dict) -> bool:
+    """Whether the last iterate of a solve stopped at its iteration or CPU cap is a plan: it meets
+    the NLP's constraints to IPOPT's tolerance and passes the 0.01 s check (`planners.to.feasibility`).
+    Such a plan is returned flagged ``accepted_at_cap`` (its `stats` and metadata), not thrown away:
+    IPOPT can wander at a feasible point whose multipliers do not settle (the nominal Gap with the
+    composite body: feasible to 1e-8 from iteration ~50, its dual infeasibility rising to 1e2
+    under a backtracking line search)."""
+    if stats["status"] not in CAP_STATUSES or not stats["constraint_violation"] <= ACCEPT_VIOLATION:
+        return False
+    trial = TOResult(to_trajectory(nlp, w, scenario, robot, mass, stats), w, [], stats, nlp, None, None)
+    return passes(feasibility_report(trial))
+
+
+ACCEPT_VIOLATION = 1e-6
+"""Largest constraint violation of an iterate accepted at the cap (IPOPT's ``constr_viol_tol``)."""
 
 
 def _guess(scenario: Scenario, robot: RobotParams, mass: float, initial_guess):
@@ -283,6 +321,7 @@ def to_trajectory(
         "contact_schedule": schedule,
         "mass": mass,
         "inertia": nlp.inertia.tolist(),
+        "com_B": nlp.com_B.tolist(),
         "mu": nlp.mu,
         "wheel_radius": robot.wheel_radius,
         "start_pos": start_pos.tolist(),

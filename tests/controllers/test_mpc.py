@@ -12,6 +12,7 @@ import wl_envs
 from controllers.expert import ExpertPolicy
 from controllers.mpc import MpcConfig, simulate_srb
 from controllers.policy import rollout
+from controllers.qp_terms import FRICTION_FACETS
 from wl_envs.env import WheeledLeggedEnv
 from wl_envs.rotations import matrix_to_euler
 
@@ -112,16 +113,60 @@ def test_expert_completes_the_scenario(name):
     assert stats["mpc_failures"] == 0 and stats["wbc_failures"] == 0
 
 
-def test_a_scenario_friction_reaches_the_mpc_and_the_wbc():
-    """A friction of 0.5 given to gym.make reaches every controller of the expert (the MPC
-    assumed 0.8 whatever the scenario said)."""
-    import gymnasium as gym
+def test_one_control_model_reaches_the_ik_the_to_the_mpc_and_the_wbc(monkeypatch):
+    """A friction of 0.5 given to gym.make, and a believed robot 5 kg heavier than the simulated
+    one, reach every component: the IK (its robot), the MPC (mass, composite inertia, cones), the
+    WBC (its rigid bodies, pyramids) and the TO (mass, inertia, CoM, friction) -- one
+    `ControlModel`, shared, not copies that can drift apart. The simulation is not told."""
+    import dataclasses
 
+    import pinocchio as pin
+
+    import controllers.policy as policy_module
     from controllers.expert import ExpertPolicy
+    from controllers.mpc_terms import ForceCones
+    from controllers.qp_terms import friction_polygon
+    from controllers.wbc_terms import FrictionCone
+    from planners.to.formulation import NlpFormulation, TOConfig
+    from planners.to.initialization import heuristic_guess
+    from wl_envs.robot.control_model import ControlModel
+    from wl_envs.scenarios import make_scenario
 
-    policy = ExpertPolicy(gym.make("wl_envs/Drive-v0", friction=0.5))
-    assert policy.mpc.config.mu == 0.5 and policy.wbc.config.mu == 0.5
-    assert ExpertPolicy(gym.make("wl_envs/Drive-v0")).mpc.config.mu == 0.8
+    seen = []
+    real_ik = policy_module.solve_ik
+    def recording_ik(trajectory, params, terrain):
+        seen.append(params)
+        return real_ik(trajectory, params, terrain)
+
+    monkeypatch.setattr(policy_module, "solve_ik", recording_ik)
+    env = gym.make("wl_envs/Drive-v0", friction=0.5)
+    simulated = env.unwrapped.robot
+    heavier = ControlModel(dataclasses.replace(simulated, base_mass=simulated.base_mass + 5.0), friction=0.5)
+    for model, friction, mass in ((None, 0.5, simulated.total_mass), (heavier, 0.5, simulated.total_mass + 5.0)):
+        policy = ExpertPolicy(env, model=model)
+        belief = policy.control_model
+        assert belief == (model or ControlModel.from_env(env)) and (belief.friction, belief.mass) == (friction, mass)
+        assert policy.wbc.control_model is belief and policy.mpc.control_model is belief
+        assert seen[-1] is belief.params  # the IK's robot
+        assert pin.computeTotalMass(policy.wbc.model) == pytest.approx(mass)  # the WBC's dynamics
+        assert all(c.mu == friction for c in policy.wbc.constraints if isinstance(c, FrictionCone))
+        assert policy.mpc.mass == mass and np.array_equal(policy.mpc.inertia_B, belief.inertia_B)
+        (cones,) = [c for c in policy.mpc.qp.constraints if isinstance(c, ForceCones)]
+        pyramid = friction_polygon(np.array([0.0, 0.0, 1.0]), friction, FRICTION_FACETS).reshape(-1)
+        assert cones.mu == friction and np.array_equal(cones._data[3 : 3 + pyramid.size], pyramid)
+    assert env.unwrapped.model.body_mass.sum() == pytest.approx(simulated.total_mass)  # the sim is not told
+    assert ExpertPolicy(gym.make("wl_envs/Drive-v0")).mpc.control_model.friction == 0.8
+    # the TO, planned with the same model
+    scenario = make_scenario("Drive", duration=0.6, goal_xy=(0.3, 0.0), friction=0.5)
+    guess, schedule = heuristic_guess(scenario, heavier.params, heavier.mass)
+    nlp = NlpFormulation(scenario, heavier.params, schedule, guess, TOConfig(), model=heavier)
+    assert (nlp.mass, nlp.mu) == (heavier.mass, 0.5)
+    assert np.array_equal(nlp.inertia, heavier.inertia_B) and np.array_equal(nlp.com_B, heavier.com_B)
+    # the composite body, not the base alone: the legs make it 4-7x the base's own inertia, and
+    # the nominal robot's CoM hangs 6.9 cm below the base origin
+    nominal = ControlModel.from_env(env)
+    assert (np.diag(nominal.inertia_B) > 2 * np.array(nominal.params.base_inertia)).all()
+    assert nominal.com_B[2] == pytest.approx(-0.0686, abs=1e-3)
 
 
 def test_mpc_torque_limits_follow_the_envelope_at_the_reference_joint_speeds():
@@ -134,7 +179,7 @@ def test_mpc_torque_limits_follow_the_envelope_at_the_reference_joint_speeds():
     limits = {}
     for ideal in (False, True):
         env = WheeledLeggedEnv("TrotForward", ideal_actuators=ideal)
-        policy = ExpertPolicy(env, mpc_config=MpcConfig(torque_limits=True, torque_speed_envelope=not ideal))
+        policy = ExpertPolicy(env, mpc_config=MpcConfig(torque_limits=True))
         (rows,) = [c for c in policy.mpc.qp.constraints if isinstance(c, LegTorqueLimits)]
         limits[ideal] = rows.lower, rows.upper
         x = _reference_state(policy.reference, 0.5)

@@ -31,7 +31,7 @@ from controllers.mpc_terms import (
 )
 from controllers.qp import INF
 from controllers.qp_terms import FRICTION_FACETS, VariableLayout, friction_polygon
-from controllers.wbc import WbcConfig, WbcTarget, WholeBodyController
+from controllers.wbc import WbcTarget, WholeBodyController
 from controllers.wbc_terms import (
     AirborneWheels,
     BaseOrientationTask,
@@ -45,6 +45,7 @@ from controllers.wbc_terms import (
 )
 from wl_envs.constants import GRAVITY_W
 from wl_envs.env import WheeledLeggedEnv
+from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.indices import JOINT_NAMES, LEG_JOINT_SLOTS
 from wl_envs.robot.params import LEGS, default_robot_params
 from wl_envs.scenarios import make_scenario
@@ -87,7 +88,7 @@ def test_friction_polygon_admits_forces_inside_the_cone_and_rejects_forces_outsi
 # -- WBC terms at a random state -----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def wbc():
-    return WholeBodyController(default_robot_params(), FlatTerrain())
+    return WholeBodyController(ControlModel(default_robot_params(), FlatTerrain().friction), FlatTerrain())
 
 
 def _random_state(wbc, rng, height=1.0):
@@ -271,9 +272,8 @@ def _recorded(prefix):
 def test_assembled_wbc_qp_equals_the_one_before_the_composition(key):
     _, name, _ = key.split("/")
     wbc = WholeBodyController(
-        default_robot_params(),
+        ControlModel(default_robot_params(), float(REFERENCE[f"wbc/{name}/mu"]), envelope=False),  # as recorded
         make_scenario(name).terrain,
-        WbcConfig(mu=float(REFERENCE[f"wbc/{name}/mu"]), torque_speed_envelope=False),  # as recorded
     )
     target = WbcTarget(**{f.name: REFERENCE[f"{key}/target/{f.name}"] for f in fields(WbcTarget)})
     wbc.compute(REFERENCE[f"{key}/q"], REFERENCE[f"{key}/v"], target)
@@ -407,8 +407,9 @@ def test_assembled_mpc_qp_equals_the_one_before_the_composition(key, trot_policy
         return real(self, P, q, A, l, u, **kwargs)
 
     monkeypatch.setattr(osqp.OSQP, "setup", recording)
-    config = MpcConfig(torque_limits=bool(int(torque_limits)), torque_speed_envelope=False)  # as recorded
-    mpc = FeedbackMpc(trot_policy.env.robot, trot_policy.reference, config)
+    config = MpcConfig(torque_limits=bool(int(torque_limits)))
+    model = ControlModel(trot_policy.env.robot, 0.8, envelope=False)  # as recorded
+    mpc = FeedbackMpc(model, trot_policy.reference, config)
     assert mpc.update(float(t), REFERENCE[f"{key}/x"])
     for name in ("P", "A"):
         for part in ("indices", "indptr"):

@@ -12,9 +12,10 @@ import controllers.wbc as wbc_module
 from baselines.wbc_only import WbcOnlyPolicy
 from controllers.policy import rollout
 from controllers.qp import QpResult
-from controllers.wbc import WbcConfig, WbcTarget, WholeBodyController, effective_contact
+from controllers.wbc import WbcTarget, WholeBodyController, effective_contact
 from wl_envs.constants import STANDARD_GRAVITY
 from wl_envs.env import WheeledLeggedEnv
+from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.params import LEGS
 from wl_envs.terrain import FlatTerrain
 
@@ -60,7 +61,7 @@ def _static_forces(robot, q):
 
 
 def test_standing_torques_equal_gravity_compensation(params):
-    controller = WholeBodyController(params, FlatTerrain())
+    controller = WholeBodyController(ControlModel(params, FlatTerrain().friction), FlatTerrain())
     q, v = _nominal_state(controller, params)
     g, Jc, f = _static_forces(controller.robot, q)
     assert abs(f.reshape(4, 3)[:, 2].sum() - params.total_mass * STANDARD_GRAVITY) < 1e-9
@@ -75,7 +76,7 @@ def test_qp_output_satisfies_friction_torque_limits_and_dynamics(params):
     env = WheeledLeggedEnv("TrotForward")
     policy = WbcOnlyPolicy(env)
     wbc = policy.wbc
-    mu = wbc.config.mu
+    mu = wbc.control_model.friction
     obs, _ = env.reset(seed=0)
     robot = wbc.robot
     checked = 0
@@ -117,7 +118,7 @@ def test_torques_stay_in_the_envelope_at_the_measured_joint_speeds(params):
     other legs take the load) while every torque stays within the envelope's (low, high)."""
     out = {}
     for envelope in (True, False):
-        controller = WholeBodyController(params, FlatTerrain(), WbcConfig(torque_speed_envelope=envelope))
+        controller = WholeBodyController(ControlModel(params, 0.8, envelope=envelope), FlatTerrain())
         q, v = _nominal_state(controller, params)
         g, Jc, f = _static_forces(controller.robot, q)
         knee = 2  # LF_KFE (JOINT_NAMES order)
@@ -164,7 +165,7 @@ def test_forced_solver_failures_hold_decayed_torques_and_never_nan(monkeypatch):
 
 
 def test_non_finite_state_is_a_counted_failure(params):
-    controller = WholeBodyController(params, FlatTerrain())
+    controller = WholeBodyController(ControlModel(params, FlatTerrain().friction), FlatTerrain())
     q, v = _nominal_state(controller, params)
     _, _, f = _static_forces(controller.robot, q)
     target = _target_at(controller, q, f.reshape(4, 3))

@@ -58,6 +58,8 @@ def _rejected(argv, capsys) -> str:
             ["Drive", "--out", "/proc/wl/Drive.npz"],
             "--out: cannot write the trajectory to '/proc/wl/Drive.npz': cannot",
         ),
+        (["--all", "--initial-guess", "Drive.npz"], "--initial-guess is for one SCENARIO"),
+        (["Drive", "--initial-guess", "/no/such.npz"], "--initial-guess: cannot read a Trajectory from '/no/such.npz'"),
     ],
 )
 def test_bad_arguments_are_rejected_before_solving(argv, message, capsys, no_solve):

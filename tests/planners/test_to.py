@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 
 from planners.to.constraints import CONSTRAINTS
-from planners.to.feasibility import DEFAULT_TOLERANCES, feasibility_report, passes
+from planners.to.feasibility import DEFAULT_TOLERANCES, feasibility_report, passes, wheel_disc_depth
 from planners.to.formulation import ALL_CONSTRAINTS, NlpFormulation, TOConfig
 from planners.to.initialization import heuristic_guess
-from planners.to.solver import goal_sensitivity, plan
+from planners.to.solver import goal_sensitivity, plan, sample
 from wl_envs.errors import ConfigError, PlanningError
 from wl_envs.gaits import ContactSchedule
+from wl_envs.reference import load_reference_variant
 from wl_envs.scenarios import make_scenario
 
 FAMILIES = (
@@ -24,6 +25,7 @@ FAMILIES = (
     "friction",
     "traction",
     "swing_force",
+    "wheel_clearance",
     "kinematic_range",
     "hip_torque",
     "leg_joint_speed",
@@ -170,8 +172,9 @@ def test_every_registered_family_adds_its_rows_in_registry_order(params):
     nlp = NlpFormulation(scenario, params, schedule, guess, TOConfig())
     assert ALL_CONSTRAINTS == tuple(CONSTRAINTS) == TOConfig().constraints
     order = list(dict.fromkeys(nlp.g_families))
-    assert order == list(CONSTRAINTS)
-    assert sum(a != b for a, b in zip(nlp.g_families[:-1], nlp.g_families[1:], strict=True)) == len(CONSTRAINTS) - 1
+    on_flat = [c for c in CONSTRAINTS if c != "wheel_clearance"]  # nothing rises on flat ground
+    assert order == on_flat
+    assert sum(a != b for a, b in zip(nlp.g_families[:-1], nlp.g_families[1:], strict=True)) == len(on_flat) - 1
 
 
 def test_bad_input_is_reported():
@@ -263,7 +266,9 @@ def test_the_fine_grid_check_reports_a_plan_too_fast_for_the_joints(short_trot, 
     def report(s):
         start, goal = nlp.scenario.start_pose(params), nlp.scenario.goal_pose(params)
         box = (nlp.config.box_low, nlp.config.box_high)
-        return check(s, nlp.terrain, params, nlp.mass, nlp.inertia, nlp.mu, start, goal, box, speeds=True)
+        return check(
+            s, nlp.terrain, params, nlp.mass, nlp.inertia, nlp.mu, start, goal, box, speeds=True, com_B=nlp.com_B
+        )
 
     assert report(sample)["leg_joint_speed"] == 0.0 and report(sample)["wheel_spin"] == 0.0
     fast = {k: v.copy() for k, v in sample.items()}
@@ -278,3 +283,78 @@ def test_the_fine_grid_check_reports_a_plan_too_fast_for_the_joints(short_trot, 
     expected = (sample["wheel_vel"][rolling, 3, 0].max() + 4.0) / params.wheel_radius - params.wheel_velocity_limit
     assert spin["wheel_spin"] == pytest.approx(expected, rel=1e-3)
     assert not passes(spin)
+
+
+def test_the_disc_depth_is_the_rims_reach_into_a_step():
+    """A wheel (r = 0.075 m) whose lowest point is 3 cm before a 0.12 m step and 5 cm up: its rim
+    3 cm ahead of the bottom point is r - sqrt(r^2 - 0.03^2) = 6.3 mm up, 63.7 mm below the step's
+    top; that is the deepest rim point inside the step. Turned around (yaw pi) the disc's plane is
+    the same; 1 mm over the step's top, its bottom point is the nearest, 1 mm clear."""
+    terrain, r = make_scenario("Stairs").terrain, 0.075
+    far = [terrain.step_x + 1.0, 0.0, terrain.step_height + 0.5]
+    wheels = np.array([[[terrain.step_x - 0.03, 0.0, 0.05], far, far, far]])
+    expected = terrain.step_height - (0.05 + r - np.sqrt(r**2 - 0.03**2))
+    for yaw in (0.0, np.pi):
+        depth = wheel_disc_depth(wheels, np.array([yaw]), terrain, r)
+        assert depth[0, 0] == pytest.approx(expected, abs=1e-9) and (depth[0, 1:] < 0).all()
+    wheels[0, 0] = [terrain.step_x + 0.1, 0.0, terrain.step_height + 0.001]  # 1 mm over the top
+    assert wheel_disc_depth(wheels, np.zeros(1), terrain, r)[0, 0] == pytest.approx(-0.001)
+
+
+@pytest.mark.parametrize("variant", ["nominal", "half_mass", "relaxed"])
+def test_the_shipped_stairs_wheels_clear_the_step(variant, params):
+    """Every swinging wheel of the shipped Stairs references, as a disc, above the sharp step at
+    the stored samples (and in the fine-grid check recorded when it was planned)."""
+    traj = load_reference_variant("Stairs", params, variant)
+    terrain = make_scenario("Stairs").terrain
+    depth = wheel_disc_depth(traj.wheel_pos, traj.base_euler[:, 2], terrain, params.wheel_radius)
+    assert np.where(traj.contact, -np.inf, depth).max() <= DEFAULT_TOLERANCES["wheel_clearance"]
+    assert traj.meta["feasibility"]["dt_0.01"]["wheel_clearance"] <= DEFAULT_TOLERANCES["wheel_clearance"]
+
+
+def test_the_wheel_clearance_rows_are_the_rims_height_over_the_smoothed_terrain(params):
+    """The NLP's rows on a step, evaluated at its initial guess, against the rim's height over
+    `height_smooth` computed here from the same guess's wheel and base splines (numpy)."""
+    scenario = make_scenario("Stairs")
+    guess, schedule = heuristic_guess(scenario, params, params.total_mass)
+    cfg = TOConfig()
+    nlp = NlpFormulation(scenario, params, schedule, guess, cfg)
+    rows = [k for k, f in enumerate(nlp.g_families) if f == "wheel_clearance"]
+    swings = sum(not c for ws in nlp.wheels for c in ws.contact)
+    per_swing = cfg.swing_polys * len(cfg.joint_speed_points_swing) - 1  # short of the touch-down
+    assert len(rows) == swings * per_swing * len(cfg.wheel_clearance_angles)
+    g = np.asarray(ca.Function("g", [nlp.w], [nlp.g])(nlp.w0)).ravel()[rows]
+    # the first swing of wheel 0, a quarter into its first polynomial: the family's first rows
+    poly = next(p for p in nlp.motion_polys(0) if not nlp.wheels[0].contact[p.phase])
+    f = cfg.joint_speed_points_swing[0]
+    t = float(ca.Function("t", [nlp.w], [poly.start + f * poly.duration])(nlp.w0))
+    at = sample(nlp, nlp.w0, [t])
+    p, yaw, r = at["wheel_pos"][0, 0], at["base_euler"][0, 2], params.wheel_radius
+    dx, dz = cfg.wheel_clearance_margin
+    expected = []
+    for a in np.radians(cfg.wheel_clearance_angles):
+        reach = r * np.sin(a) + np.sign(a) * dx
+        ground = float(scenario.terrain.height_smooth(p[0] + reach * np.cos(yaw), p[1] + reach * np.sin(yaw)))
+        expected.append(p[2] + r * (1 - np.cos(a)) - ground - (dz if a != 0 else 0.0))
+    np.testing.assert_allclose(g[: len(expected)], expected, atol=1e-9)
+
+
+def test_a_checked_iterate_at_the_iteration_cap_is_accepted_and_flagged(short_drive, monkeypatch):
+    """IPOPT held to an optimality it cannot reach (tol 1e-14, no 'acceptable' exit) stops at its
+    iteration cap on a feasible point: that plan is returned, flagged, and is the converged one;
+    one iteration in (far from feasible), the cap still raises (see the test above)."""
+    import planners.to.solver as solver_module
+
+    real = solver_module._options
+    monkeypatch.setattr(
+        solver_module, "_options", lambda config, verbose=False: real(config, verbose) | {"ipopt.acceptable_iter": 0}
+    )
+    scenario = short_drive.nlp.scenario
+    result = plan(scenario, config=TOConfig(tol=1e-14, max_iter=25))
+    st = result.stats
+    assert st["status"] == "Maximum_Iterations_Exceeded" and not st["success"] and st["accepted_at_cap"]
+    assert result.trajectory.meta["solver"]["accepted_at_cap"]
+    assert st["constraint_violation"] <= 1e-6 and passes(feasibility_report(result))
+    np.testing.assert_allclose(result.trajectory.base_pos, short_drive.trajectory.base_pos, atol=1e-4)
+    with pytest.raises(PlanningError):
+        plan(scenario, config=TOConfig(tol=1e-14, max_iter=1))

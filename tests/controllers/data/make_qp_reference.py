@@ -54,7 +54,7 @@ def _wbc_records(name: str, out: dict) -> ExpertPolicy:
             out[f"{key}/target/{f.name}"] = np.asarray(getattr(target, f.name))
         for f in ("H", "g", "lo", "hi", "A", "l", "u", "eq", "soft"):
             out[f"{key}/{f}"] = getattr(p, f)
-    out[f"wbc/{name}/mu"] = np.float64(wbc.config.mu)
+    out[f"wbc/{name}/mu"] = np.float64(wbc.control_model.friction)
     return policy
 
 
@@ -82,7 +82,7 @@ def _mpc_records(policy: ExpertPolicy, out: dict) -> None:
     mpc_module.osqp.OSQP = _Recording
     try:
         for torque_limits, t in MPC_CASES:
-            mpc = FeedbackMpc(policy.env.robot, ref, MpcConfig(torque_limits=torque_limits))
+            mpc = FeedbackMpc(policy.control_model, ref, MpcConfig(torque_limits=torque_limits))
             k = ref.index(t)
             x = np.concatenate([ref.base_pos[k], matrix_to_euler(ref.base_R[k]), ref.base_vel[k], ref.base_omega[k]])
             x = x + rng.normal(0.0, 0.01, 12)
