@@ -64,6 +64,7 @@ class WbcPolicy:
         self.control_model = model if model is not None else ControlModel.from_env(base)
         if not isinstance(self.control_model, ControlModel):
             raise ConfigError(f"model must be a ControlModel, got {type(self.control_model).__name__}")
+        self.control_model.check_reference(self.trajectory)
         params = self.control_model.params
         self.joints = solve_ik(self.trajectory, params, base.terrain)
         self.reference = ControlReference.from_trajectory(

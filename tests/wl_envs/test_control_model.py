@@ -71,3 +71,16 @@ def test_from_env_is_what_the_env_says_not_what_a_wrapper_simulates():
     assert (model.friction, model.envelope) == (0.6, False)  # the scenario's, not the simulated 0.3
     assert model.params == env.unwrapped.robot
     assert ControlModel.from_env(env, friction=0.4).friction == 0.4
+
+
+def test_a_reference_for_other_wheels_is_refused(params):
+    from baselines.wbc_only import WbcOnlyPolicy
+
+    env = gym.make("wl_envs/Drive-v0")
+    model = ControlModel.from_env(env)
+    model.check_reference(env.unwrapped.reference)  # the shipped plan: the same wheels
+    bigger = ControlModel(dataclasses.replace(params, wheel_radius=0.09), 0.8)
+    with pytest.raises(ConfigError, match=r"radius 0\.075 m, .* has 0\.09 m"):
+        bigger.check_reference(env.unwrapped.reference)
+    with pytest.raises(ConfigError, match="planned for wheels of radius"):
+        WbcOnlyPolicy(env, model=bigger)

@@ -156,6 +156,18 @@ class ControlModel:
         """CoM offset from the base origin at the nominal posture, base axes [m]."""
         return self._composite[1]
 
+    def check_reference(self, trajectory) -> None:
+        """Refuse a reference planned for other wheels than the model's (its metadata's
+        `wheel_radius` [m]): its contact points would sit off the wheels the controllers
+        drive. A reference planned with another friction is tracked as it is (a low-friction
+        condition is one such case); only the wheels must agree."""
+        radius = trajectory.meta.get("wheel_radius")
+        if radius is not None and abs(float(radius) - self.wheel_radius) > 1e-9:
+            raise ConfigError(
+                f"the reference was planned for wheels of radius {radius} m, the controllers' model has "
+                f"{self.wheel_radius} m; plan it for this robot (wl-plan) or pass a ControlModel of that robot"
+            )
+
     def describe(self) -> dict:
         """JSON-able summary (for run metadata and `info`)."""
         return {
