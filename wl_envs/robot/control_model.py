@@ -127,10 +127,15 @@ class ControlModel:
         return robot
 
     @cached_property
+    def _robot(self) -> PinRobot:
+        """The pinocchio model the derived quantities are computed on (parsed once)."""
+        return self.pin_robot()
+
+    @cached_property
     def q_nominal(self) -> np.ndarray:
         """Pinocchio configuration (23,): base at the origin and nominal height, level, legs at
         their nominal angles, wheels at zero."""
-        robot = PinRobot.from_params(self.params)
+        robot = self._robot
         q = pin.neutral(robot.model)
         q[2] = self.params.nominal_base_height
         for k, leg in enumerate(LEGS):
@@ -139,7 +144,7 @@ class ControlModel:
 
     @cached_property
     def _composite(self) -> tuple[np.ndarray, np.ndarray]:
-        robot = PinRobot.from_params(self.params)
+        robot = self._robot
         q = np.array(self.q_nominal)
         pin.ccrba(robot.model, robot.data, q, np.zeros(robot.model.nv))
         inertia = np.array(robot.data.Ig.inertia)
