@@ -37,8 +37,15 @@ class ExpertPolicy(WbcPolicy):
         super().__init__(env, wbc_config, reference, model)
         # the MPC believes what the IK and the WBC believe (`self.control_model`)
         self.mpc = FeedbackMpc(self.control_model, self.reference, mpc_config)
+        if self.friction_estimate is not None:
+            self.mpc.set_friction(self.friction_estimate.used)
         self.update_every = max(1, round(1.0 / (self.mpc.config.update_rate_hz * self.env.control_dt)))
         self.predictions: list = []  # (t0, x*) of every update, for plots (thesis Fig. 3.3)
+
+    def set_friction(self, mu: float) -> None:
+        super().set_friction(mu)
+        if hasattr(self, "mpc"):
+            self.mpc.set_friction(mu)
 
     def reset(self) -> None:
         super().reset()

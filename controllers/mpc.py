@@ -289,7 +289,7 @@ class FeedbackMpc:
             ForceTracking(cfg.w_force, NU),
             BaseAcceleration(cfg.w_acc, S),
         )
-        cones = ForceCones(N, len(LEGS), self.control_model.friction, cfg.f_max / F_SCALE, FRICTION_FACETS)
+        cones = self.cones = ForceCones(N, len(LEGS), self.control_model.friction, cfg.f_max / F_SCALE, FRICTION_FACETS)
         constraints = [SrbDynamics(N, NX, NU), cones]
         if cfg.torque_limits:
             torque_map, torque_offset = _leg_torque_maps(robot, self.reference)
@@ -305,6 +305,11 @@ class FeedbackMpc:
         self._Q = costs[0].Q  # the Riccati recursion's weights are the QP's
         self._R = qp.knot_hessians["u"][0]
         return qp
+
+    def set_friction(self, mu: float) -> None:
+        """The friction coefficient of the force pyramids from the next update on (the
+        `ControlModel`'s at construction)."""
+        self.cones.set_friction(mu)
 
     def reset(self) -> None:
         """Forget the plan and the warm start; zero the counters (call at episode start)."""

@@ -164,16 +164,21 @@ class ForceCones:
     (`friction_polygon`) about the vertical with coefficient mu."""
 
     def __init__(self, n_knots: int, n_wheels: int, mu: float, fz_max: float, facets: int):
-        self.n, self.n_wheels, self.mu = n_knots, n_wheels, mu
+        self.n, self.n_wheels = n_knots, n_wheels
         per = 3 + facets
         self.n_rows = n_knots * n_wheels * per
-        pyramid = friction_polygon(np.array([0.0, 0.0, 1.0]), mu, facets)
-        block = np.concatenate([np.ones(3), pyramid.reshape(-1)])  # identity rows, then the facets
-        self._data = np.tile(block, n_knots * n_wheels)
+        self._facets = facets
+        self.set_friction(mu)
         below, above = np.full(facets, -np.inf), np.zeros(facets)  # the pyramid's rows: G f <= 0
         self._lower = np.r_[-np.inf, -np.inf, 0.0, below], np.r_[0.0, 0.0, 0.0, below]  # (contact, air)
         self._upper = np.r_[np.inf, np.inf, fz_max, above], np.r_[0.0, 0.0, 0.0, above]
-        self._facets = facets
+
+    def set_friction(self, mu: float) -> None:
+        """A new friction coefficient (the pyramids' values; the sparsity stays)."""
+        self.mu = float(mu)
+        pyramid = friction_polygon(np.array([0.0, 0.0, 1.0]), self.mu, self._facets)
+        block = np.concatenate([np.ones(3), pyramid.reshape(-1)])  # identity rows, then the facets
+        self._data = np.tile(block, self.n * self.n_wheels)
 
     def pattern(self, layout: VariableLayout) -> tuple[np.ndarray, np.ndarray]:
         rows, cols, r = [], [], 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from controllers.friction_estimate import FrictionEstimate
 from controllers.reference import ControlReference
 from controllers.wbc import WbcConfig, WbcTarget, WholeBodyController
 from planners.ik import solve_ik
@@ -70,13 +71,25 @@ class WbcPolicy:
         self.reference = ControlReference.from_trajectory(
             self.trajectory, self.joints, base.terrain, params, base.control_dt
         )
-        self.wbc = WholeBodyController(self.control_model, base.terrain, wbc_config)
+        self.wbc = WholeBodyController(self.control_model, base.terrain, wbc_config, dt=base.control_dt)
         self.robot = self.wbc.robot
+        cfg = self.wbc.config
+        self.lookahead = round(cfg.delay_compensation_s / base.control_dt)
+        # the friction the controllers assume: what they are told, less a margin, lowered on slip
+        self.friction_estimate = (
+            FrictionEstimate(self.control_model.friction, base.control_dt, margin=cfg.friction_margin)
+            if cfg.friction_adaptation
+            else None
+        )
         self.reset()
 
     def reset(self) -> None:
         """Clear controller state and counters (call at every episode start)."""
         self.wbc.reset()
+        if self.friction_estimate is not None:
+            self.friction_estimate.reset()
+            self.set_friction(self.friction_estimate.used)
+        self._in_flight: list[np.ndarray] = []  # qdd the WBC expected of its last commands
         self._solve_times: list[float] = []
         self._tick_times: list[float] = []
         self._saturated = 0
@@ -84,18 +97,47 @@ class WbcPolicy:
     def target(self, k: int, q: np.ndarray, v: np.ndarray) -> WbcTarget:
         raise NotImplementedError
 
+    def set_friction(self, mu: float) -> None:
+        """The friction coefficient every force cone of the controller uses from now on."""
+        self.wbc.set_friction(mu)
+
     def _act(self, obs: np.ndarray) -> np.ndarray:
         env = self.env
         k, qpos, qvel = env.decode_observation(obs)
         idx = env.index
         q = self.robot.q_from_mujoco(qpos, idx.qpos_joint, idx.qpos_root)
         v = self.robot.v_from_mujoco(qpos, qvel, idx.qvel_joint, idx.qpos_root, idx.qvel_root)
+        measured_q, wheel_spin = q, v[self.wbc.v_wheel]
+        if self.lookahead:
+            k, q, v = self._predict(k, q, v)
         out = self.wbc.compute(q, v, self.target(k, q, v))
+        est, state = self.friction_estimate, self.wbc.last_state
+        if est is not None and state is not None:
+            if est.update(
+                self.robot.model, measured_q, wheel_spin, self.wbc.v_wheel, out.contact, state.contact_J, state.normal
+            ):
+                self.set_friction(est.used)
+        if self.lookahead:
+            self._in_flight.append(out.qdd if out.qdd is not None else np.zeros(self.robot.model.nv))
+            del self._in_flight[: -self.lookahead]
         self._solve_times.append(out.solve_time_s)
         self._tick_times.append(out.tick_time_s)
         self._saturated += out.saturated
         self.last_output = out
         return (out.tau / self.wbc.tau_max).astype(np.float32)
+
+    def _predict(self, k: int, q: np.ndarray, v: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+        """The state when this tick's torques will act (`WbcConfig.delay_compensation_s` ahead):
+        (q, v) carried forward with the accelerations the WBC expected of the commands still in
+        flight, oldest first (semi-implicit Euler on the configuration manifold), and the step
+        index that far ahead."""
+        import pinocchio as pin
+
+        dt = self.env.control_dt
+        for qdd in self._in_flight:
+            v = v + dt * qdd
+            q = pin.integrate(self.robot.model, q, dt * v)
+        return k + len(self._in_flight), q, v
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3's signature; one observation (60,) or a batch of one (1, 60)."""
@@ -120,7 +162,14 @@ class WbcPolicy:
             "wbc_tick_ms_median": float(np.median(tick)) if len(tick) else float("nan"),
             # torques the WBC clipped to its limits (the envelope), per joint and tick
             "wbc_saturated_fraction": self._saturated / (16 * len(tick)) if len(tick) else 0.0,
+            **self._friction_info(),
         }
+
+    def _friction_info(self) -> dict:
+        est = self.friction_estimate
+        if est is None:
+            return {}
+        return {"friction_used": est.used, "friction_slips": est.slips, "slip_speed_max_m_s": est.slip_speed_max}
 
 
 def rollout(env, policy, seed: int | None = 0) -> tuple[int, bool, dict]:

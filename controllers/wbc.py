@@ -25,18 +25,21 @@ reference's, later the MPC's), leg posture (the IK's joint trajectory, PD + feed
 spin (feed-forward acceleration + damping on the spin rate), and a small regularization of qdd.
 
 Contact state comes from the reference, with early and late touchdown handled
-(`effective_contact`). A failed QP or a non-finite result hands back the last good torques,
-decayed, and counts the failure (`WholeBodyController.failures`); NaN never leaves this module.
+(`effective_contact`) on the clearance over the ground the wheels have felt, and a wheel that
+has touched kept down (`controllers.contact_estimate`); a swinging wheel aims at that ground.
+A failed QP or a non-finite result hands back the last good torques, decayed, and counts the
+failure (`WholeBodyController.failures`); NaN never leaves this module.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
+from controllers.contact_estimate import ContactEstimate
 from controllers.qp import solve_qp
 from controllers.qp_terms import FRICTION_FACETS, VariableLayout, assemble, cross3
 from controllers.wbc_terms import (
@@ -81,6 +84,17 @@ class WbcConfig:
             its measured clearance exceeds this [m] (late touchdown).
         early_touchdown_m: a wheel the reference has descending in the air is treated as in
             contact once its clearance is below this [m] (early touchdown).
+        ground_filter_s, ground_offset_max_m, ground_release_m: the contact estimate's filter
+            time constant [s], bound on the felt ground offset [m] (0 trusts the planned terrain
+            and turns the estimate off) and the clearance [m] that releases a latched wheel
+            (`controllers.contact_estimate.ContactEstimate`).
+        delay_compensation_s: the loop delay [s] the policy compensates: it computes each tick's
+            torques for the state predicted that far ahead (`WbcPolicy`), from the accelerations
+            the WBC expected of the commands still in flight. 0: none.
+        friction_adaptation, friction_margin: the policy keeps its forces within
+            ``friction_margin`` times the friction it believes, which starts at the told one
+            (`ControlModel.friction`) and falls when a stance wheel slips
+            (`controllers.friction_estimate`); False: the told friction, no margin.
         torque_decay: factor applied to the last good torques on each failed tick.
         solver: one of `controllers.qp.QP_SOLVERS`.
     """
@@ -104,6 +118,12 @@ class WbcConfig:
     f_max: float = 1500.0
     late_touchdown_m: float = 0.02
     early_touchdown_m: float = 0.003
+    ground_filter_s: float = 0.05
+    ground_offset_max_m: float = 0.05
+    ground_release_m: float = 0.05
+    delay_compensation_s: float = 0.0
+    friction_adaptation: bool = True
+    friction_margin: float = 0.8
     torque_decay: float = 0.9
     solver: str = "daqp"
 
@@ -183,10 +203,11 @@ class WholeBodyController:
 
     `tasks`, `constraints` and `bounds` are the terms (`controllers.wbc_terms`) in the order the
     assembler sums and stacks them; `layout` the decision vector, ``qdd`` (nv) then ``f``
-    (3 per wheel).
+    (3 per wheel). `dt` is the tick period [s] (the contact estimate's filter);
+    `contact_estimate` the felt ground and latched contacts.
     """
 
-    def __init__(self, model: ControlModel, terrain: Terrain, config: WbcConfig | None = None):
+    def __init__(self, model: ControlModel, terrain: Terrain, config: WbcConfig | None = None, dt: float = 0.0025):
         if not isinstance(model, ControlModel):
             raise ConfigError(
                 f"WholeBodyController needs a ControlModel (wl_envs.robot.control_model), got {type(model).__name__}; "
@@ -229,6 +250,10 @@ class WholeBodyController:
             self.torque_limits,
         )
         self.bounds = (AirborneWheels(),)
+        self.last_state: WbcState | None = None
+        self.contact_estimate = ContactEstimate(
+            n_wheels, dt, cfg.ground_filter_s, cfg.ground_offset_max_m, cfg.ground_release_m
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -237,6 +262,14 @@ class WholeBodyController:
         self.last_timing = (0.0, 0.0)
         self.failures = 0
         self.ticks = 0
+        if hasattr(self, "contact_estimate"):
+            self.contact_estimate.reset()
+
+    def set_friction(self, mu: float) -> None:
+        """The friction coefficient of every wheel's force cone from the next tick on."""
+        for c in self.constraints:
+            if isinstance(c, FrictionCone):
+                c.set_friction(mu)
 
     # -- one tick ----------------------------------------------------------------------------
     def compute(self, q: np.ndarray, v: np.ndarray, target: WbcTarget) -> WbcOutput:
@@ -245,7 +278,9 @@ class WholeBodyController:
         self.ticks += 1
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             return self._fail(t0, "non-finite state", target.contact, 0.0)
-        state = self.measure(q, v, target)
+        state = self.last_state = self.measure(q, v, target)
+        if self.contact_estimate.known.any():  # a swinging wheel aims at the ground it has felt
+            target = replace(target, wheel_centre=target.wheel_centre + self.contact_estimate.shift())
         t_kin = time.perf_counter()
         self.last_problem = assemble(  # kept for benchmarks and tests
             self.layout,
@@ -295,11 +330,13 @@ class WholeBodyController:
         normals = self.terrain.normal(centres[:, 0], centres[:, 1])
         heights = self.terrain.height(centres[:, 0], centres[:, 1])
         r = self.params.wheel_radius
-        clearance = (centres[:, 2] - heights) * normals[:, 2] - r
+        measured = (centres[:, 2] - heights) * normals[:, 2] - r  # over the planned terrain
+        estimate = self.contact_estimate
+        clearance = estimate.corrected(measured)
         descending = np.asarray(target.wheel_centre_vel)[:, 2] < 0
-        contact = effective_contact(
-            np.asarray(target.contact, bool), clearance, descending, cfg.late_touchdown_m, cfg.early_touchdown_m
-        )
+        ref_contact = np.asarray(target.contact, bool)
+        contact = effective_contact(ref_contact, clearance, descending, cfg.late_touchdown_m, cfg.early_touchdown_m)
+        contact = estimate.update(ref_contact, contact, measured)
         n_wheels = len(self.wheel_frame)
         Jc = np.zeros((3 * n_wheels, model.nv))
         drift = np.zeros(3 * n_wheels)
@@ -308,7 +345,7 @@ class WholeBodyController:
             Jw = pin.getFrameJacobian(model, data, f, _LWA)
             aw = pin.getFrameClassicalAcceleration(model, data, f, _LWA)
             # the rolling radius: MuJoCo puts the contact at mid-penetration, (r + h_centre) / 2
-            r_eff = min(r, max(r - 0.01, 0.5 * (r + clearance[k] + r)))
+            r_eff = min(r, max(r - 0.01, 0.5 * (r + measured[k] + r)))
             r_c = -r_eff * normals[k]
             Jc[3 * k : 3 * k + 3] = Jw[:3] - skew(r_c) @ Jw[3:]
             drift[3 * k : 3 * k + 3] = aw.linear + cross3(aw.angular, r_c)

@@ -207,6 +207,11 @@ class FrictionCone:
         self.upper = np.r_[f_max, np.zeros(facets)]
         self._rows: dict[bytes, np.ndarray] = {}  # by normal: on most terrains a handful recur
 
+    def set_friction(self, mu: float) -> None:
+        """A new friction coefficient (the cached rows are dropped)."""
+        self.mu = float(mu)
+        self._rows.clear()
+
     def rows(self, normal: np.ndarray) -> np.ndarray:
         """The cone's rows for a unit `normal`: the normal, then the pyramid's facets. Shape
         (1 + facets, 3)."""

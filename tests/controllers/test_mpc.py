@@ -134,6 +134,7 @@ def test_one_control_model_reaches_the_ik_the_to_the_mpc_and_the_wbc(monkeypatch
 
     seen = []
     real_ik = policy_module.solve_ik
+
     def recording_ik(trajectory, params, terrain):
         seen.append(params)
         return real_ik(trajectory, params, terrain)
@@ -149,11 +150,14 @@ def test_one_control_model_reaches_the_ik_the_to_the_mpc_and_the_wbc(monkeypatch
         assert policy.wbc.control_model is belief and policy.mpc.control_model is belief
         assert seen[-1] is belief.params  # the IK's robot
         assert pin.computeTotalMass(policy.wbc.model) == pytest.approx(mass)  # the WBC's dynamics
-        assert all(c.mu == friction for c in policy.wbc.constraints if isinstance(c, FrictionCone))
+        # the told friction is where the friction estimate starts; the cones keep its margin
+        used = policy.wbc.config.friction_margin * friction
+        assert policy.friction_estimate.told == friction and policy.friction_estimate.used == pytest.approx(used)
+        assert all(c.mu == pytest.approx(used) for c in policy.wbc.constraints if isinstance(c, FrictionCone))
         assert policy.mpc.mass == mass and np.array_equal(policy.mpc.inertia_B, belief.inertia_B)
         (cones,) = [c for c in policy.mpc.qp.constraints if isinstance(c, ForceCones)]
-        pyramid = friction_polygon(np.array([0.0, 0.0, 1.0]), friction, FRICTION_FACETS).reshape(-1)
-        assert cones.mu == friction and np.array_equal(cones._data[3 : 3 + pyramid.size], pyramid)
+        pyramid = friction_polygon(np.array([0.0, 0.0, 1.0]), used, FRICTION_FACETS).reshape(-1)
+        assert cones.mu == pytest.approx(used) and np.allclose(cones._data[3 : 3 + pyramid.size], pyramid)
     assert env.unwrapped.model.body_mass.sum() == pytest.approx(simulated.total_mass)  # the sim is not told
     assert ExpertPolicy(gym.make("wl_envs/Drive-v0")).mpc.control_model.friction == 0.8
     # the TO, planned with the same model

@@ -1,0 +1,185 @@
+"""What each robustness mechanism of the WBC layer buys, and what it costs: the benchmark's own
+episodes (`wl-bench`'s tasks: the same condition draws, start and reference) re-run with one
+mechanism switched off or set otherwise, paired by seed, for the expert and the WBC alone.
+
+Mechanisms (`controllers.wbc.WbcConfig`):
+
+- ``friction``: the friction estimate (`controllers.friction_estimate`) against the told
+  friction without margin (``friction_adaptation=False``);
+- ``contact``: the contact estimate (`controllers.contact_estimate`) against the planned terrain
+  trusted (``ground_offset_max_m=0``);
+- ``delay``: delay compensation of 12.5 ms (the middle of the benchmark's 0–25 ms actuator
+  delay) against none (the default).
+
+Each on the conditions it is for (the friction estimate also on ``nominal``: what its margin
+costs; the others' nominal cost is the committed table's against its previous version). Episodes are written one
+file each under ``--runs`` (atomically; a rerun resumes), the summary to
+``results/robustness_ablation.{json,md}``: per (mechanism, condition, controller, setting) the
+success rate and mean error; per pair the change in success and the paired error difference
+where both settings succeed (mean and 95 % bootstrap interval).
+
+Usage: ``python benchmarks/robustness_ablation.py [--mechanisms friction,contact,delay]
+[--seeds 10] [--workers 2] [--runs runs/robustness_ablation] [--out results]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+import wl_envs  # noqa: F401
+from baselines.bench.episode import Task, make_env
+from baselines.executor import execute
+from wl_envs.files import atomic_write
+from wl_envs.scenarios import SCENARIOS
+
+MECHANISMS = {
+    # name: (conditions, {setting: WbcConfig overrides}); the first setting is today's default
+    "friction": (("low_friction", "nominal"), {"on": {}, "off": {"friction_adaptation": False}}),
+    "contact": (("hardware",), {"on": {}, "off": {"ground_offset_max_m": 0.0}}),
+    "delay": (("actuator", "hardware"), {"off": {}, "12.5 ms": {"delay_compensation_s": 0.0125}}),
+}
+CONTROLLERS = ("expert", "wbc_only")
+
+
+def run_one(job: tuple, runs: str) -> dict:
+    """One episode: (mechanism, setting, task) -> its row (written under `runs`)."""
+    from baselines.wbc_only import WbcOnlyPolicy
+    from controllers.expert import ExpertPolicy
+    from controllers.policy import rollout
+    from controllers.wbc import WbcConfig
+
+    mechanism, setting, task = job
+    path = Path(runs) / f"{mechanism}__{setting.replace(' ', '')}__{task.key}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    env, _ = make_env(task)
+    cls = {"expert": ExpertPolicy, "wbc_only": WbcOnlyPolicy}[task.controller]
+    policy = cls(env, wbc_config=WbcConfig(**MECHANISMS[mechanism][1][setting]))
+    _, _, info = rollout(env, policy, seed=task.env_seed)
+    extra = policy.info()
+    row = {
+        "mechanism": mechanism,
+        "setting": setting,
+        **task.fields(),
+        "success": bool(info.get("is_success", False)),
+        "fell": bool(info.get("fell", False)),
+        "tracking_error_m": float(env.unwrapped.tracking_errors().position_m),
+        "friction_used": float(extra.get("friction_used", float("nan"))),
+        "friction_slips": int(extra.get("friction_slips", 0)),
+    }
+    env.close()
+    atomic_write(path, json.dumps(row))
+    return row
+
+
+def _ci(x: np.ndarray) -> tuple[float, float]:
+    if len(x) < 2 or np.ptp(x) == 0:
+        return float(np.mean(x)), float(np.mean(x))
+    from scipy.stats import bootstrap
+
+    res = bootstrap((x,), np.mean, confidence_level=0.95, n_resamples=2000, random_state=0)
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def summarize(df: pd.DataFrame) -> tuple[list[dict], str]:
+    """Rows of the summary and its Markdown."""
+    out, lines = [], []
+    for (mech, cond, ctrl), g in df.groupby(["mechanism", "condition", "controller"], sort=False):
+        settings = list(MECHANISMS[mech][1])
+        a, b = (g[g.setting == s].set_index(["scenario", "seed"]) for s in settings)
+        both = a.join(b, lsuffix="_a", rsuffix="_b", how="inner")
+        ok = both[both.success_a & both.success_b]
+        diff = (ok.tracking_error_m_b - ok.tracking_error_m_a).to_numpy() * 1e3  # mm
+        low, high = _ci(diff) if len(diff) else (float("nan"), float("nan"))
+        row = {
+            "mechanism": mech,
+            "condition": cond,
+            "controller": ctrl,
+            "n": len(both),
+            **{f"success_{s}": float(x.success.mean()) for s, x in zip(settings, (a, b), strict=True)},
+            **{f"error_m_{s}": float(x.tracking_error_m.mean()) for s, x in zip(settings, (a, b), strict=True)},
+            "paired_n": len(diff),
+            "error_diff_mm": float(diff.mean()) if len(diff) else float("nan"),
+            "error_diff_ci_mm": [low, high],
+        }
+        out.append(row)
+        lines.append(
+            f"| {mech} | {cond} | {ctrl} | {len(both)} | "
+            + " / ".join(f"{100 * row[f'success_{s}']:.0f} %" for s in settings)
+            + f" | {row['error_diff_mm']:+.1f} [{low:+.1f}, {high:+.1f}] (n={len(diff)}) |"
+        )
+    header = [
+        "# Robustness mechanisms: on against off, paired by seed",
+        "",
+        "Success (first setting / second), and the error of the second setting minus the first [mm] "
+        "where both succeed: mean [95 % bootstrap CI] (`benchmarks/robustness_ablation.py`). "
+        + "; ".join(f"{m}: {' vs '.join(s)}" for m, (_, s) in MECHANISMS.items())
+        + ".",
+        "",
+        "| mechanism | condition | controller | n | success | error difference [mm] |",
+        "|---|---|---|---|---|---|",
+    ]
+    return out, "\n".join(header + lines) + "\n"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--mechanisms", default=",".join(MECHANISMS), help=f"comma-separated, of {list(MECHANISMS)}")
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated registered scenarios")
+    ap.add_argument("--seeds", type=int, default=10, help="seeds per cell (the benchmark's first N)")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes")
+    ap.add_argument("--runs", default="runs/robustness_ablation", help="per-episode files (resumed)")
+    ap.add_argument("--out", default="results", help="folder for robustness_ablation.{json,md}")
+    args = ap.parse_args(argv)
+    mechanisms = [m for m in args.mechanisms.split(",") if m]
+    scenarios = [s for s in args.scenarios.split(",") if s]
+    for m in mechanisms:
+        if m not in MECHANISMS:
+            ap.error(f"unknown mechanism {m!r}; valid: {list(MECHANISMS)}")
+    for s in scenarios:
+        if s not in SCENARIOS:
+            ap.error(f"unknown scenario {s!r}; valid: {list(SCENARIOS)}")
+    if args.seeds < 1 or args.workers < 1:
+        ap.error("--seeds and --workers must be >= 1")
+    jobs = [
+        (m, setting, Task(scen, ctrl, "to", cond, seed))
+        for m in mechanisms
+        for cond in MECHANISMS[m][0]
+        for setting in MECHANISMS[m][1]
+        for ctrl in CONTROLLERS
+        for scen in scenarios
+        for seed in range(args.seeds)
+    ]
+    Path(args.runs).mkdir(parents=True, exist_ok=True)
+    rows: list[dict] = []
+    try:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc="episodes")
+    except ImportError:  # pragma: no cover
+        bar = None
+
+    def done(row: dict) -> None:
+        rows.append(row)
+        if bar is not None:
+            bar.update()
+
+    execute(partial(run_one, runs=args.runs), jobs, done, workers=args.workers)
+    if bar is not None:
+        bar.close()
+    summary, md = summarize(pd.DataFrame(rows))
+    out = Path(args.out)
+    meta = {"seeds": args.seeds, "scenarios": scenarios, "mechanisms": {m: MECHANISMS[m] for m in mechanisms}}
+    atomic_write(out / "robustness_ablation.json", json.dumps({"meta": meta, "cells": summary}, indent=1) + "\n")
+    atomic_write(out / "robustness_ablation.md", md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()

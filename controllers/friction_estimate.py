@@ -1,0 +1,161 @@
+"""Friction the controllers are not told: a margin, slip detection, and a friction that falls
+when the wheels slip.
+
+The controllers start from the friction coefficient they are told (`ControlModel.friction`, the
+planned terrain's) and keep every force inside ``margin`` times what they currently believe
+(`FrictionEstimate.used`). When a wheel in contact slips, they lower the belief to the
+tangential-to-normal ratio of the force they had asked of the sliding wheel (more than the
+ground gave: an upper bound of its friction), or by the factor `decrease` if that is lower
+(at most once per `refractory_s`, never below `mu_min`), and never raise it again within an
+episode: a wheel that slipped once says the ground is slippery, while ground that grips says
+little about how much more it would take.
+
+**Slip** is the tangential velocity of a stance wheel's contact point, which is zero while the
+wheel rolls. It is measured over a sliding window of `window_s`, from the change of the
+estimated configuration over the window (base pose and leg joint angles: their estimates are
+precise, a few millimetres) and the window's mean measured wheel spin rate, mapped through the
+contact Jacobian at the window's end. The instantaneous joint velocities are not used: an
+estimator's joint-velocity noise (0.87 rad/s in the benchmark's ``estimation`` condition) puts
+the contact points' apparent speed at 0.65 m/s median on a robot that does not slip, as large
+as a real slip on low friction (0.63 m/s median on PaceForward at friction 0.5). The robot is
+slipping when a wheel that has been in contact for the whole window exceeds `slip_speed_m_s`
+for `slip_time_s` on end.
+
+The defaults were chosen on measurements (expert, friction adaptation off, largest speed over
+the wheels per tick): under the ``hardware`` condition's estimate on grippy ground (friction
+1.07) the 0.1 s window's speed stays below 0.36 m/s (0.05 s window: up to 0.57 m/s, 0.8 in 11
+ticks on end), and its runs over 0.4 m/s last at most 14 ticks where no wheel slides; on
+friction 0.5 it exceeds 0.4 m/s for 200 ticks and more, from 0.13-0.2 s into the episode.
+Told the true friction less a margin (0.45 at a true 0.5) the expert completes PaceForward
+5 times of 5 (0.014 m); told 0.6 it falls 5 times of 5, as it does told the planned 0.8. The
+margin 0.8 costs nothing measurable on ``nominal`` (expert, 3 seeds: Gap 0.0195, PaceForward
+0.0141, Stairs 0.0082 m, against 0.0204, 0.0146 and 0.0080 m told 0.8 with no margin), and on
+friction 0.5 the expert completes PaceForward 5 times of 5 (0.034 m) against 4 of 5 (0.12 m)
+with a margin of 0.9, which detects the slip later.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+import pinocchio as pin
+
+from wl_envs.errors import ConfigError
+
+
+class FrictionEstimate:
+    """The friction the controllers assume, lowered when a stance wheel slips (see the module
+    docstring). Units: friction coefficients (dimensionless), seconds, metres per second.
+
+    Args:
+        told: the friction coefficient the controllers are told (the plan's terrain).
+        dt: control period [s].
+        margin: the fraction of the believed friction the controllers use (`used`).
+        decrease: factor on the belief at each detected slip.
+        mu_min: the lowest belief.
+        slip_speed_m_s: contact-point speed that counts as slip [m/s].
+        window_s: the slip measurement's window [s].
+        slip_time_s: how long a wheel must be over `slip_speed_m_s` to count as slipping [s].
+        refractory_s: the shortest time between two decreases [s].
+    """
+
+    def __init__(
+        self,
+        told: float,
+        dt: float,
+        margin: float = 0.8,
+        decrease: float = 0.7,
+        mu_min: float = 0.3,
+        slip_speed_m_s: float = 0.4,
+        window_s: float = 0.1,
+        slip_time_s: float = 0.05,
+        refractory_s: float = 0.1,
+    ):
+        if not (0 < margin <= 1 and 0 < decrease <= 1 and 0 < mu_min and told > 0 and dt > 0):
+            raise ConfigError(
+                "FrictionEstimate needs told > 0, dt > 0, 0 < margin <= 1, 0 < decrease <= 1 and mu_min > 0; "
+                f"got told={told!r}, dt={dt!r}, margin={margin!r}, decrease={decrease!r}, mu_min={mu_min!r}"
+            )
+        if not (slip_speed_m_s > 0 and window_s >= dt and slip_time_s >= 0 and refractory_s >= 0):
+            raise ConfigError(
+                "FrictionEstimate needs slip_speed_m_s > 0, window_s >= dt, slip_time_s >= 0 and refractory_s >= 0; "
+                f"got {slip_speed_m_s!r}, {window_s!r}, {slip_time_s!r}, {refractory_s!r}"
+            )
+        self.told, self.dt, self.margin, self.decrease = float(told), float(dt), float(margin), float(decrease)
+        self.mu_min, self.slip_speed = float(mu_min), float(slip_speed_m_s)
+        self.window = max(1, round(window_s / dt))
+        self.persistence = max(1, round(slip_time_s / dt))
+        self.refractory = round(refractory_s / dt)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the told friction; forget the window (call at episode start)."""
+        self.believed = self.told
+        self.slips = 0  # decreases this episode
+        self.slip_speed_max = 0.0  # the largest measured slip speed this episode [m/s]
+        self._q: deque = deque(maxlen=self.window + 1)
+        self._spin: deque = deque(maxlen=self.window)
+        self._contact: deque = deque(maxlen=self.window + 1)
+        self._since = self.refractory  # ticks since the last decrease
+        self._slipping = 0  # consecutive ticks with a wheel over the slip speed
+
+    @property
+    def used(self) -> float:
+        """The friction coefficient the controllers' force cones use: ``margin * believed``."""
+        return self.margin * self.believed
+
+    def slip_speeds(self, model: pin.Model, q: np.ndarray, contact_J: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        """Shape (n,): each wheel's tangential contact-point speed over the window [m/s] (NaN
+        before a full window, or for a wheel not in contact all through it)."""
+        n = normal.shape[0]
+        out = np.full(n, np.nan)
+        if len(self._q) <= self.window:
+            return out
+        v = pin.difference(model, self._q[0], q) / (self.window * self.dt)
+        v[self._spin_idx] = np.mean(self._spin, axis=0)
+        vc = (contact_J @ v).reshape(n, 3)
+        vt = vc - np.sum(vc * normal, axis=1, keepdims=True) * normal
+        held = np.all(np.array(self._contact), axis=0)
+        out[held] = np.linalg.norm(vt[held], axis=1)
+        return out
+
+    def update(
+        self,
+        model: pin.Model,
+        q: np.ndarray,
+        wheel_spin: np.ndarray,
+        spin_idx: np.ndarray,
+        contact: np.ndarray,
+        contact_J: np.ndarray,
+        normal: np.ndarray,
+        force: np.ndarray | None = None,
+    ) -> bool:
+        """One tick: the estimated configuration `q`, the measured wheel spin rates [rad/s] at
+        their v indices `spin_idx`, the contact state, the contact Jacobian (3n, nv), the
+        terrain normals (n, 3) and the forces the controller commanded this tick (n, 3) [N], if
+        any. True when the belief was lowered."""
+        self._spin_idx = spin_idx
+        self._q.append(np.array(q, copy=True))
+        self._spin.append(np.array(wheel_spin, copy=True))
+        self._contact.append(np.array(contact, bool))
+        self._since += 1
+        speeds = self.slip_speeds(model, q, contact_J, normal)
+        if np.any(np.isfinite(speeds)):
+            self.slip_speed_max = max(self.slip_speed_max, float(np.nanmax(speeds)))
+        over = speeds > self.slip_speed
+        self._slipping = self._slipping + 1 if np.any(over) else 0
+        if self._slipping >= self.persistence and self._since >= self.refractory and self.believed > self.mu_min:
+            lowered = self.decrease * self.believed
+            if force is not None:  # a sliding wheel was asked for more than the ground gives
+                f = np.asarray(force, float)
+                fn = np.sum(f * normal, axis=1)
+                ft = np.linalg.norm(f - fn[:, None] * normal, axis=1)
+                asked = ft[over & (fn > 1.0)] / fn[over & (fn > 1.0)]
+                if asked.size:
+                    lowered = min(lowered, float(asked.max()))
+            self.believed = max(self.mu_min, lowered)
+            self.slips += 1
+            self._since = self._slipping = 0
+            return True
+        return False

@@ -1,0 +1,55 @@
+"""Friction the controllers are not told (`controllers.friction_estimate`): slip is detected on
+ground more slippery than planned and the assumed friction falls; ground that grips leaves it."""
+
+import gymnasium as gym
+import pytest
+
+import wl_envs
+from baselines.wbc_only import WbcOnlyPolicy
+from controllers.friction_estimate import FrictionEstimate
+from controllers.policy import rollout
+from controllers.wbc import WbcConfig
+from wl_envs.errors import ConfigError
+from wl_envs.wrappers import TerrainFriction
+
+
+def _pace(mu_sim: float, **wbc):
+    env = TerrainFriction(gym.make(wl_envs.env_id("PaceForward")), mu=mu_sim)
+    policy = WbcOnlyPolicy(env, wbc_config=WbcConfig(**wbc))
+    steps, _, info = rollout(env, policy, seed=0)
+    return env, policy, steps, info
+
+
+def test_a_friction_drop_is_detected_and_the_assumed_friction_falls_below_it():
+    # planned (and told) 0.8, simulated 0.5: told friction, the pace slides off its path
+    blind_env, blind, _, info = _pace(0.5, friction_adaptation=False)
+    assert not info["is_success"] and "friction_used" not in blind.info()
+    env, policy, _, info = _pace(0.5)
+    out = policy.info()
+    assert out["friction_slips"] >= 1 and out["slip_speed_max_m_s"] > 0.4
+    assert out["friction_used"] < 0.5, "the assumed friction stayed above the true one"
+    assert not info["fell"] and info["is_success"]
+    # measured: 0.038 m adapted, 0.18 m told (0.017 m at the planned 0.8)
+    error = env.unwrapped.tracking_errors().position_m
+    assert error < 0.06 and blind_env.unwrapped.tracking_errors().position_m > 3 * error
+    # the next episode starts from the told friction again, in every force cone
+    policy.reset()
+    assert policy.friction_estimate.believed == 0.8 and policy.friction_estimate.slips == 0
+    cones = [c for c in policy.wbc.constraints if hasattr(c, "set_friction")]
+    assert len(cones) == 4 and all(c.mu == pytest.approx(0.64) for c in cones)
+
+
+def test_ground_that_grips_leaves_the_friction_at_the_margin():
+    _, policy, _, info = _pace(0.8)
+    out = policy.info()
+    assert info["is_success"] and out["friction_slips"] == 0
+    assert out["friction_used"] == pytest.approx(0.8 * 0.8)
+    assert out["slip_speed_max_m_s"] < 0.4
+
+
+@pytest.mark.parametrize(
+    "bad", [{"margin": 0.0}, {"margin": 1.5}, {"decrease": 0.0}, {"mu_min": 0.0}, {"slip_speed_m_s": 0.0}]
+)
+def test_bad_settings_are_refused(bad):
+    with pytest.raises(ConfigError, match="FrictionEstimate needs"):
+        FrictionEstimate(0.8, 0.0025, **bad)
