@@ -11,8 +11,9 @@ Mechanisms (`controllers.wbc.WbcConfig`):
 - ``delay``: delay compensation of 12.5 ms (the middle of the benchmark's 0–25 ms actuator
   delay) against none (the default).
 
-Each on the conditions it is for (the friction estimate also on ``nominal``: what its margin
-costs; the others' nominal cost is the committed table's against its previous version). Episodes are written one
+Each on the conditions it is for; the friction estimate and the delay compensation also on
+``nominal`` (what the margin and a delay assumed where there is none cost; the contact
+estimate's nominal cost is the committed table's against its previous version). Episodes are written one
 file each under ``--runs`` (atomically; a rerun resumes), the summary to
 ``results/robustness_ablation.{json,md}``: per (mechanism, condition, controller, setting) the
 success rate and mean error; per pair the change in success and the paired error difference
@@ -42,7 +43,7 @@ MECHANISMS = {
     # name: (conditions, {setting: WbcConfig overrides}); the first setting is today's default
     "friction": (("low_friction", "nominal"), {"on": {}, "off": {"friction_adaptation": False}}),
     "contact": (("hardware",), {"on": {}, "off": {"ground_offset_max_m": 0.0}}),
-    "delay": (("actuator", "hardware"), {"off": {}, "12.5 ms": {"delay_compensation_s": 0.0125}}),
+    "delay": (("actuator", "hardware", "nominal"), {"off": {}, "12.5 ms": {"delay_compensation_s": 0.0125}}),
 }
 CONTROLLERS = ("expert", "wbc_only")
 
@@ -90,7 +91,10 @@ def _ci(x: np.ndarray) -> tuple[float, float]:
 def summarize(df: pd.DataFrame) -> tuple[list[dict], str]:
     """Rows of the summary and its Markdown."""
     out, lines = [], []
-    for (mech, cond, ctrl), g in df.groupby(["mechanism", "condition", "controller"], sort=False):
+    order = {m: i for i, m in enumerate(MECHANISMS)}
+    df = df.assign(_m=df.mechanism.map(order))
+    df = df.sort_values(["_m", "condition", "controller", "setting", "scenario", "seed"])
+    for (_, mech, cond, ctrl), g in df.groupby(["_m", "mechanism", "condition", "controller"], sort=False):
         settings = list(MECHANISMS[mech][1])
         a, b = (g[g.setting == s].set_index(["scenario", "seed"]) for s in settings)
         both = a.join(b, lsuffix="_a", rsuffix="_b", how="inner")
