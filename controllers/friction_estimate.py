@@ -3,12 +3,12 @@ when the wheels slip.
 
 The controllers start from the friction coefficient they are told (`ControlModel.friction`, the
 planned terrain's) and keep every force inside ``margin`` times what they currently believe
-(`FrictionEstimate.used`). When a wheel in contact slips, they lower the belief to the
-tangential-to-normal ratio of the force they had asked of the sliding wheel (more than the
-ground gave: an upper bound of its friction), or by the factor `decrease` if that is lower
-(at most once per `refractory_s`, never below `mu_min`), and never raise it again within an
-episode: a wheel that slipped once says the ground is slippery, while ground that grips says
-little about how much more it would take.
+(`FrictionEstimate.used`). When a wheel in contact slips, they lower the belief by the factor
+`decrease` (at most once per `refractory_s`, never below `mu_min`), and never raise it again
+within an episode: a wheel that slipped once says the ground is slippery, while ground that
+grips says little about how much more it would take. (Lowering it instead to the
+tangential-to-normal ratio the controller had asked of the sliding wheel was tried: that ratio
+sat at the cone's edge, above the decreased belief, and changed nothing; exploratory.)
 
 **Slip** is the tangential velocity of a stance wheel's contact point, which is zero while the
 wheel rolls. It is measured over a sliding window of `window_s`, from the change of the
@@ -129,12 +129,10 @@ class FrictionEstimate:
         contact: np.ndarray,
         contact_J: np.ndarray,
         normal: np.ndarray,
-        force: np.ndarray | None = None,
     ) -> bool:
         """One tick: the estimated configuration `q`, the measured wheel spin rates [rad/s] at
-        their v indices `spin_idx`, the contact state, the contact Jacobian (3n, nv), the
-        terrain normals (n, 3) and the forces the controller commanded this tick (n, 3) [N], if
-        any. True when the belief was lowered."""
+        their v indices `spin_idx`, the contact state, the contact Jacobian (3n, nv) and the
+        terrain normals (n, 3). True when the belief was lowered."""
         self._spin_idx = spin_idx
         self._q.append(np.array(q, copy=True))
         self._spin.append(np.array(wheel_spin, copy=True))
@@ -146,15 +144,7 @@ class FrictionEstimate:
         over = speeds > self.slip_speed
         self._slipping = self._slipping + 1 if np.any(over) else 0
         if self._slipping >= self.persistence and self._since >= self.refractory and self.believed > self.mu_min:
-            lowered = self.decrease * self.believed
-            if force is not None:  # a sliding wheel was asked for more than the ground gives
-                f = np.asarray(force, float)
-                fn = np.sum(f * normal, axis=1)
-                ft = np.linalg.norm(f - fn[:, None] * normal, axis=1)
-                asked = ft[over & (fn > 1.0)] / fn[over & (fn > 1.0)]
-                if asked.size:
-                    lowered = min(lowered, float(asked.max()))
-            self.believed = max(self.mu_min, lowered)
+            self.believed = max(self.mu_min, self.decrease * self.believed)
             self.slips += 1
             self._since = self._slipping = 0
             return True
