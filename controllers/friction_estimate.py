@@ -96,7 +96,8 @@ class FrictionEstimate:
         self.slip_speed_max = 0.0  # the largest measured slip speed this episode [m/s]
         self._q: deque = deque(maxlen=self.window + 1)
         self._spin: deque = deque(maxlen=self.window)
-        self._contact: deque = deque(maxlen=self.window + 1)
+        self._spin_sum = 0.0  # the sum of the window's spin rates
+        self._held: np.ndarray | None = None  # per wheel, ticks in contact on end
         self._since = self.refractory  # ticks since the last decrease
         self._slipping = 0  # consecutive ticks with a wheel over the slip speed
 
@@ -110,13 +111,13 @@ class FrictionEstimate:
         before a full window, or for a wheel not in contact all through it)."""
         n = normal.shape[0]
         out = np.full(n, np.nan)
-        if len(self._q) <= self.window:
+        held = self._held > self.window if self._held is not None else np.zeros(n, bool)
+        if len(self._q) <= self.window or not held.any():
             return out
         v = pin.difference(model, self._q[0], q) / (self.window * self.dt)
-        v[self._spin_idx] = np.mean(self._spin, axis=0)
+        v[self._spin_idx] = self._spin_sum / len(self._spin)
         vc = (contact_J @ v).reshape(n, 3)
         vt = vc - np.sum(vc * normal, axis=1, keepdims=True) * normal
-        held = np.all(np.array(self._contact), axis=0)
         out[held] = np.linalg.norm(vt[held], axis=1)
         return out
 
@@ -135,8 +136,13 @@ class FrictionEstimate:
         terrain normals (n, 3). True when the belief was lowered."""
         self._spin_idx = spin_idx
         self._q.append(np.array(q, copy=True))
-        self._spin.append(np.array(wheel_spin, copy=True))
-        self._contact.append(np.array(contact, bool))
+        if len(self._spin) == self.window:
+            self._spin_sum = self._spin_sum - self._spin[0]
+        spin = np.array(wheel_spin, dtype=float)
+        self._spin.append(spin)
+        self._spin_sum = self._spin_sum + spin
+        contact = np.asarray(contact, bool)
+        self._held = np.where(contact, (0 if self._held is None else self._held) + 1, 0)
         self._since += 1
         speeds = self.slip_speeds(model, q, contact_J, normal)
         if np.any(np.isfinite(speeds)):
