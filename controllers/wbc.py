@@ -229,6 +229,7 @@ class WholeBodyController:
         self.damping = np.asarray(m.damping).copy()
         self.tau_max = np.array(model.torque_limits)
         self._zero_v = np.zeros(m.nv)
+        self._lower = np.tril_indices(m.nv, -1)
         n_wheels = len(self.wheel_frame)
         self.layout = VariableLayout(qdd=m.nv, f=3 * n_wheels)
         wheels = range(n_wheels)
@@ -320,8 +321,8 @@ class WholeBodyController:
         """The `WbcState` at (q, v): dynamics, frames and the contact state `target` implies."""
         cfg, model, data = self.config, self.model, self.data
         pin.computeAllTerms(model, data, q, v)
-        M = data.M
-        M = np.triu(M) + np.triu(M, 1).T
+        M = data.M.copy()  # pinocchio fills the upper triangle
+        M[self._lower] = M.T[self._lower]
         h = data.nle + self.damping * v
         pin.forwardKinematics(model, data, q, v, self._zero_v)  # frame accelerations at qdd = 0
         pin.updateFramePlacements(model, data)
