@@ -100,8 +100,12 @@ def _linearization_cost(n_knots: int = 20, calls: int = 100) -> dict:
     """The MPC's mapped RK4 linearization per update [ms]: casadi's VM vs the compiled C."""
     from controllers.codegen import compiled
     from controllers.mpc import _srb_step_linearization
+    from wl_envs.robot.control_model import ControlModel
+    from wl_envs.robot.params import default_robot_params
 
-    mapped = _srb_step_linearization(48.8, np.diag([1.9, 4.0, 3.8]), np.array([0.0, 0.0, -0.07]), 0.05).map(n_knots)
+    model = ControlModel(default_robot_params(), 0.8)  # the MPC's body
+    step = _srb_step_linearization(model.mass, model.inertia_B, model.com_B, model.gravity_W, 0.05)
+    mapped = step.map(n_knots)
     args = [np.random.default_rng(0).random((12, n_knots)) for _ in range(3)]
     out = {}
     for label, fn in (("casadi_vm_ms", mapped), ("compiled_ms", compiled(mapped))):
