@@ -51,6 +51,8 @@ class FrictionEstimate:
     Args:
         told: the friction coefficient the controllers are told (the plan's terrain).
         dt: control period [s].
+        model: the controller's pinocchio model (its configuration space).
+        spin_idx: the wheel joints' indices in its velocity vector.
         margin: the fraction of the believed friction the controllers use (`used`).
         decrease: factor on the belief at each detected slip.
         mu_min: the lowest belief.
@@ -64,6 +66,8 @@ class FrictionEstimate:
         self,
         told: float,
         dt: float,
+        model: pin.Model,
+        spin_idx: np.ndarray,
         margin: float = 0.8,
         decrease: float = 0.7,
         mu_min: float = 0.3,
@@ -82,6 +86,7 @@ class FrictionEstimate:
                 "FrictionEstimate needs slip_speed_m_s > 0, window_s >= dt, slip_time_s >= 0 and refractory_s >= 0; "
                 f"got {slip_speed_m_s!r}, {window_s!r}, {slip_time_s!r}, {refractory_s!r}"
             )
+        self.model, self.spin_idx = model, np.asarray(spin_idx)
         self.told, self.dt, self.margin, self.decrease = float(told), float(dt), float(margin), float(decrease)
         self.mu_min, self.slip_speed = float(mu_min), float(slip_speed_m_s)
         self.window = max(1, round(window_s / dt))
@@ -106,7 +111,7 @@ class FrictionEstimate:
         """The friction coefficient the controllers' force cones use: ``margin * believed``."""
         return self.margin * self.believed
 
-    def slip_speeds(self, model: pin.Model, q: np.ndarray, contact_J: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    def slip_speeds(self, q: np.ndarray, contact_J: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """Shape (n,): each wheel's tangential contact-point speed over the window [m/s] (NaN
         before a full window, or for a wheel not in contact all through it)."""
         n = normal.shape[0]
@@ -114,8 +119,8 @@ class FrictionEstimate:
         held = self._held > self.window if self._held is not None else np.zeros(n, bool)
         if len(self._q) <= self.window or not held.any():
             return out
-        v = pin.difference(model, self._q[0], q) / (self.window * self.dt)
-        v[self._spin_idx] = self._spin_sum / len(self._spin)
+        v = pin.difference(self.model, self._q[0], q) / (self.window * self.dt)
+        v[self.spin_idx] = self._spin_sum / len(self._spin)
         vc = (contact_J @ v).reshape(n, 3)
         vt = vc - np.sum(vc * normal, axis=1, keepdims=True) * normal
         out[held] = np.linalg.norm(vt[held], axis=1)
@@ -123,18 +128,15 @@ class FrictionEstimate:
 
     def update(
         self,
-        model: pin.Model,
         q: np.ndarray,
         wheel_spin: np.ndarray,
-        spin_idx: np.ndarray,
         contact: np.ndarray,
         contact_J: np.ndarray,
         normal: np.ndarray,
     ) -> bool:
-        """One tick: the estimated configuration `q`, the measured wheel spin rates [rad/s] at
-        their v indices `spin_idx`, the contact state, the contact Jacobian (3n, nv) and the
-        terrain normals (n, 3). True when the belief was lowered."""
-        self._spin_idx = spin_idx
+        """One tick: the estimated configuration `q`, the measured wheel spin rates [rad/s], the
+        contact state, the contact Jacobian (3n, nv) and the terrain normals (n, 3). True when
+        the belief was lowered."""
         self._q.append(np.array(q, copy=True))
         if len(self._spin) == self.window:
             self._spin_sum = self._spin_sum - self._spin[0]
@@ -144,7 +146,7 @@ class FrictionEstimate:
         contact = np.asarray(contact, bool)
         self._held = np.where(contact, (0 if self._held is None else self._held) + 1, 0)
         self._since += 1
-        speeds = self.slip_speeds(model, q, contact_J, normal)
+        speeds = self.slip_speeds(q, contact_J, normal)
         if np.any(np.isfinite(speeds)):
             self.slip_speed_max = max(self.slip_speed_max, float(np.nanmax(speeds)))
         over = speeds > self.slip_speed

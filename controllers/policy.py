@@ -13,6 +13,7 @@ episode so far (solver failures, solve times), which the benchmark writes next t
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from controllers.friction_estimate import FrictionEstimate
 from controllers.reference import ControlReference
@@ -77,7 +78,13 @@ class WbcPolicy:
         self.lookahead = round(cfg.delay_compensation_s / base.control_dt)
         # the friction the controllers assume: what they are told, less a margin, lowered on slip
         self.friction_estimate = (
-            FrictionEstimate(self.control_model.friction, base.control_dt, margin=cfg.friction_margin)
+            FrictionEstimate(
+                self.control_model.friction,
+                base.control_dt,
+                self.robot.model,
+                self.wbc.v_wheel,
+                margin=cfg.friction_margin,
+            )
             if cfg.friction_adaptation
             else None
         )
@@ -113,9 +120,7 @@ class WbcPolicy:
         out = self.wbc.compute(q, v, self.target(k, q, v))
         est, state = self.friction_estimate, self.wbc.last_state
         if est is not None and state is not None:
-            if est.update(
-                self.robot.model, measured_q, wheel_spin, self.wbc.v_wheel, out.contact, state.contact_J, state.normal
-            ):
+            if est.update(measured_q, wheel_spin, out.contact, state.contact_J, state.normal):
                 self.set_friction(est.used)
         if self.lookahead:
             self._in_flight.append(out.qdd if out.qdd is not None else np.zeros(self.robot.model.nv))
@@ -131,8 +136,6 @@ class WbcPolicy:
         (q, v) carried forward with the accelerations the WBC expected of the commands still in
         flight, oldest first (semi-implicit Euler on the configuration manifold), and the step
         index that far ahead."""
-        import pinocchio as pin
-
         dt = self.env.control_dt
         for qdd in self._in_flight:
             v = v + dt * qdd

@@ -52,4 +52,4 @@ def test_ground_that_grips_leaves_the_friction_at_the_margin():
 )
 def test_bad_settings_are_refused(bad):
     with pytest.raises(ConfigError, match="FrictionEstimate needs"):
-        FrictionEstimate(0.8, 0.0025, **bad)
+        FrictionEstimate(0.8, 0.0025, None, [], **bad)
