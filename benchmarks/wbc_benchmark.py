@@ -120,7 +120,7 @@ def _standing_and_driving() -> dict:
     normal force against m g) and the Drive reference (mean base error)."""
     from controllers.policy import rollout
 
-    env = WheeledLeggedEnv("Drive", goal_xy=(0.0, 0.0), duration=10.0, log_contact_forces=True)
+    env = WheeledLeggedEnv("Drive", goal_xy=(0.0, 0.0), duration=10.0, log_contact_forces=True, reference="kinematic")
     rollout(env, WbcOnlyPolicy(env))
     log = env.rollout_log()
     k = round(0.5 / env.control_dt)

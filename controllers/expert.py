@@ -1,5 +1,6 @@
-"""The expert: TO reference (cached, or solved) -> IK -> feedback MPC -> WBC, behind the same
-policy interface as the baselines (`controllers.policy`).
+"""The expert: TO reference (the env's: shipped, cached or planned on demand,
+`wl_envs.reference.resolve_reference`) -> IK -> feedback MPC -> WBC, behind the same policy
+interface as the baselines (`controllers.policy`).
 
 At every MPC update (20 Hz by default) the MPC re-plans the base motion and contact forces over
 its horizon from the measured state; at every 400 Hz tick the WBC tracks the MPC's predicted base

@@ -22,11 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controllers.qp import INF, QpProblem
-
-FRICTION_FACETS = 8
-"""Facets of the friction pyramids: a regular octagon inscribed in the friction cone. A 4-sided
-pyramid with mu per axis would let the tangential force reach sqrt(2) mu f_n, outside MuJoCo's
-elliptic cone, and the wheel would slip."""
+from wl_envs.constants import FRICTION_FACETS
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

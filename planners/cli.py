@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -12,8 +13,9 @@ from planners.to.formulation import TOConfig, relaxed_config
 from planners.to.solver import plan
 from wl_envs.errors import PlanningError, WlEnvsError
 from wl_envs.files import check_writable
+from wl_envs.reference import reference_cache_dir, reference_key
 from wl_envs.robot.params import default_robot_params
-from wl_envs.scenarios import SCENARIOS, make_scenario
+from wl_envs.scenarios import SCENARIOS, Scenario, parse_scenario
 from wl_envs.trajectory import Trajectory
 
 CHECK_DT_RANGE = (0.001, 0.04)  # [s]: finer than the TO's knots, at most the coarse check's grid
@@ -41,25 +43,41 @@ def _check_dt(value: str) -> float:
     return x
 
 
+def _scenario(value: str) -> Scenario:
+    """An argparse type: a scenario spec (`wl_envs.scenarios.parse_scenario`), validated here."""
+    try:
+        return parse_scenario(value)
+    except WlEnvsError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def _solve_one(
-    name: str,
-    out: Path,
+    scenario: Scenario,
+    out: Path | None,
     config: TOConfig,
-    check_dt: float,
     plot: bool,
     verbose: bool,
     initial_guess: Path | None = None,
 ) -> bool:
-    scenario = make_scenario(name)
+    """Plan `scenario` and save it at `out` (None: in the on-demand cache, under its key)."""
+    name = scenario.name
+    if out is None:
+        out = reference_cache_dir() / (reference_key(scenario, default_robot_params(), config) + ".npz")
+        out.parent.mkdir(parents=True, exist_ok=True)
     guess = Trajectory.load(initial_guess) if initial_guess is not None else None
     try:
         result = plan(scenario, config=config, verbose=verbose, initial_guess=guess)
     except PlanningError as e:
         print(f"{name}: FAILED ({e.status}): {e}")
+        if e.trajectory is not None:  # a converged or capped plan that fails the check: kept to look at
+            failed = e.trajectory.save(out.with_name(out.stem + ".failed"))
+            print(f"  its last iterate, checked: {failed} (--initial-guess takes it)")
         return False
-    fine = feasibility_report(result, check_dt)
-    coarse = feasibility_report(result, 0.04)
-    result.trajectory.meta["feasibility"] = {f"dt_{check_dt}": fine, "dt_0.04": coarse}
+    check_dt = config.check_dt
+    reports = result.trajectory.meta["feasibility"]  # the check it passed; then the two usual grids
+    for dt in (0.01, 0.04):
+        reports.setdefault(f"dt_{dt}", feasibility_report(result, dt))
+    fine, coarse = reports[f"dt_{check_dt}"], reports["dt_0.04"]
     # where IPOPT started: the gait's heuristic, or the trajectory given (its file name)
     result.trajectory.meta["initial_guess"] = "heuristic" if initial_guess is None else Path(initial_guess).name
     path = result.trajectory.save(out)
@@ -71,7 +89,7 @@ def _solve_one(
         f"(build {st['build_time_s']:.1f} s), {st['n_variables']} variables, {st['n_constraints']} constraints"
     )
     print(
-        f"  fine-grid ({check_dt} s) check {'passes' if ok else 'FAILS'}: "
+        f"  check ({check_dt} s grid) {'passes' if ok else 'FAILS'}: "
         + ", ".join(f"{k} {v:.2g}" for k, v in fine.items())
     )
     print(
@@ -90,13 +108,28 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="wl-plan", description="Solve the TO of a scenario (thesis §2.2) and save its Trajectory (.npz + .json)."
     )
-    parser.add_argument("scenario", nargs="?", help=f"one of {', '.join(SCENARIOS)}")
+    parser.add_argument(
+        "scenario",
+        nargs="?",
+        type=_scenario,
+        help=f"one of {', '.join(SCENARIOS)}, with overrides as NAME:key=value,... (Gap:gap_width=0.3,goal_x=2.2; "
+        "the keywords of make_scenario), or a .json scenario file",
+    )
+    parser.add_argument(
+        "--cache",
+        action="store_true",
+        help="save the plan in the on-demand reference cache (where gym.make finds it; $WL_ENVS_CACHE) "
+        "instead of --out",
+    )
     parser.add_argument("--all", action="store_true", help="solve every registered scenario")
     parser.add_argument("--out", type=Path, help="output file for one scenario (default <Scenario>.npz)")
     parser.add_argument("--out-dir", type=Path, default=None, help="output folder with --all (default .)")
     parser.add_argument("--plot", action="store_true", help="also write a PNG: phases, base, wheel heights, forces")
     parser.add_argument(
-        "--check-dt", type=_check_dt, default=0.01, help="step of the feasibility check [s] (0.001 to 0.04; 0.01)"
+        "--check-dt",
+        type=_check_dt,
+        default=None,
+        help="step of the feasibility check a plan must pass [s] (0.001 to 0.04; default 0.01, 0.04 with --relaxed)",
     )
     parser.add_argument("--max-cpu-time", type=_positive, default=TOConfig.max_cpu_time, help="IPOPT CPU-time cap [s]")
     parser.add_argument(
@@ -118,8 +151,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("give one SCENARIO or --all")
     # every output is checked before the build and solve (~13 s a scenario)
     if args.all:
-        if args.out is not None:
-            parser.error("--out is for one SCENARIO; give --out-dir with --all")
+        if args.out is not None or args.cache:
+            parser.error("--out and --cache are for one SCENARIO; give --out-dir with --all")
         args.out_dir = args.out_dir or Path(".")
         problem = check_writable(args.out_dir, folder=True)
         if problem:
@@ -127,10 +160,13 @@ def main(argv: list[str] | None = None) -> int:
     else:
         if args.out_dir is not None:
             parser.error("--out-dir is for --all; give --out with one SCENARIO")
-        args.out = args.out or Path(f"{args.scenario}.npz")
-        problem = check_writable(args.out)
-        if problem:
-            parser.error(f"argument --out: cannot write the trajectory to {str(args.out)!r}: {problem}")
+        if args.cache and args.out is not None:
+            parser.error("give --out or --cache, not both")
+        if not args.cache:
+            args.out = args.out or Path(f"{args.scenario.name}.npz")
+            problem = check_writable(args.out)
+            if problem:
+                parser.error(f"argument --out: cannot write the trajectory to {str(args.out)!r}: {problem}")
     if args.initial_guess is not None:
         if args.all:
             parser.error("--initial-guess is for one SCENARIO")
@@ -140,15 +176,17 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"argument --initial-guess: cannot read a Trajectory from {str(args.initial_guess)!r}: {e}")
     mass = None if args.mass_scale == 1.0 else args.mass_scale * default_robot_params().total_mass
     config = (relaxed_config if args.relaxed else TOConfig)(max_cpu_time=args.max_cpu_time, mass=mass)
+    if args.check_dt is not None:
+        config = dataclasses.replace(config, check_dt=args.check_dt)
     try:
         if args.all:
             results = [
-                _solve_one(name, args.out_dir / name, config, args.check_dt, args.plot, args.verbose)
-                for name in SCENARIOS
+                _solve_one(scenario, args.out_dir / name, config, args.plot, args.verbose)
+                for name, scenario in SCENARIOS.items()
             ]
             print(f"{sum(results)}/{len(results)} scenarios solved")
             return 0 if all(results) else 1
-        ok = _solve_one(args.scenario, args.out, config, args.check_dt, args.plot, args.verbose, args.initial_guess)
+        ok = _solve_one(args.scenario, args.out, config, args.plot, args.verbose, args.initial_guess)
         return 0 if ok else 1
     except WlEnvsError as e:
         print(f"wl-plan: {e}", file=sys.stderr)

@@ -7,6 +7,16 @@ import pytest
 from wl_envs.robot.params import default_robot_params
 
 
+@pytest.fixture(scope="session", autouse=True)
+def reference_cache(tmp_path_factory):
+    """The on-demand reference cache of the whole run, in a temporary folder (never the user's):
+    a custom scenario planned by one test is found by the next."""
+    folder = tmp_path_factory.mktemp("wl_envs_cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("WL_ENVS_CACHE", str(folder))
+        yield folder / "references"
+
+
 @pytest.fixture(scope="session")
 def params():
     return default_robot_params()

@@ -2,7 +2,8 @@
 
 ``import wl_envs`` registers ``wl_envs/<Scenario>-v0`` for every scenario in
 `wl_envs.scenarios.SCENARIOS`; ``gym.make("wl_envs/Gap-v0", action_mode="pd", gap_width=0.3)``
-passes keywords to `WheeledLeggedEnv` (and scenario overrides through it).
+passes keywords to `WheeledLeggedEnv` (and scenario overrides through it: a custom scenario tracks
+its TO plan, planned on first use and cached; see `wl_envs.reference.resolve_reference`).
 """
 
 from __future__ import annotations

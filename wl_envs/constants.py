@@ -15,3 +15,9 @@ STANDARD_GRAVITY = 9.81
 GRAVITY_W = np.array([0.0, 0.0, -STANDARD_GRAVITY])
 """Gravitational acceleration in the world frame [m/s^2]. Shape (3,), read-only."""
 GRAVITY_W.flags.writeable = False
+
+FRICTION_FACETS = 8
+"""Facets of the friction pyramids the planner and the controllers use: a regular octagon
+inscribed in the friction cone (each facet's apothem is mu cos(pi / 8) f_n). A 4-sided pyramid with
+mu per axis would let the tangential force reach sqrt(2) mu f_n, outside MuJoCo's elliptic cone,
+and the wheel would slip."""

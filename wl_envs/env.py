@@ -14,7 +14,7 @@ from gymnasium import spaces
 from wl_envs.errors import ConfigError, UnknownNameError
 from wl_envs.metrics import ActuationMetrics, RolloutLog, TrackingErrors, actuation_metrics, tracking_errors
 from wl_envs.observation import PREVIEW_S, ObservationMap
-from wl_envs.reference import load_reference
+from wl_envs.reference import resolve_reference
 from wl_envs.robot.actuators import dc_motor_envelopes
 from wl_envs.robot.indices import LEG_JOINT_SLOTS, WHEEL_JOINT_SLOTS, MjIndex
 from wl_envs.robot.params import LEGS, RobotParams, default_robot_params
@@ -41,8 +41,10 @@ class WheeledLeggedEnv(gym.Env):
     An ANYmal-like robot with a torque-driven, non-steerable wheel at the end of each leg
     (`wl_envs.robot`) on the scenario's terrain (`wl_envs.terrain`), simulated by MuJoCo with a
     2.5 ms implicit-fast step. The task is to follow the scenario's reference
-    (`wl_envs.trajectory.Trajectory`): the shipped TO trajectory, or the provisional kinematic
-    one flagged by ``reference.source == "kinematic"``.
+    (`wl_envs.trajectory.Trajectory`): by default its TO plan -- shipped for the registered
+    scenarios, planned on first use and cached on disk for custom ones
+    (`wl_envs.reference.resolve_reference`) -- or, when asked for, the provisional kinematic one
+    (``reference="kinematic"``, flagged by ``reference.source == "kinematic"``).
 
     ## Action Space
     ``Box(-1, 1, (16,), float32)``, joints in the order of `wl_envs.robot.indices.JOINT_NAMES`
@@ -125,8 +127,9 @@ class WheeledLeggedEnv(gym.Env):
 
     ## Arguments
     ``scenario`` (a name from `wl_envs.scenarios.SCENARIOS` or a `Scenario`), ``action_mode``,
-    ``robot`` (`RobotParams`), ``reference`` (a `Trajectory` to track instead of the
-    scenario's), ``pd_gains``, ``pd_action_scale``, ``sim_options``, ``reset_noise_scale``,
+    ``robot`` (`RobotParams`), ``reference`` (``"to"``, the default, ``"relaxed"``,
+    ``"kinematic"`` -- see `wl_envs.reference.REFERENCE_KINDS` -- or a `Trajectory` to track),
+    ``pd_gains``, ``pd_action_scale``, ``sim_options``, ``reset_noise_scale``,
     ``ctrl_cost_weight``, ``tracking_position_scale`` [m], ``tracking_orientation_scale`` [rad],
     ``position_reward_weight``, ``orientation_reward_weight``, ``alive_reward`` (see Rewards),
     ``max_tilt_rad`` [rad], ``max_height_drop`` [m] (see Episode End), ``success_radius`` [m],
@@ -154,7 +157,7 @@ class WheeledLeggedEnv(gym.Env):
         scenario: str | Scenario = "Drive",
         action_mode: str = "torque",
         robot: RobotParams | None = None,
-        reference: Trajectory | None = None,
+        reference: str | Trajectory | None = "to",
         pd_gains: PdGains | None = None,
         pd_action_scale: float = 0.5,
         sim_options: SimOptions | None = None,
@@ -217,7 +220,8 @@ class WheeledLeggedEnv(gym.Env):
         self.sim_terrain = sim_terrain if sim_terrain is not None else scenario.terrain
         self.robot = robot or default_robot_params()
         self.action_mode = action_mode
-        self.reference = reference if reference is not None else load_reference(scenario, self.robot)
+        self.reference = resolve_reference(scenario, self.robot, "to" if reference is None else reference)
+        self._init_kwargs["reference"] = self.reference  # a rebuilt copy tracks this one, never re-plans
         self.reset_noise_scale = float(reset_noise_scale)
         self.ctrl_cost_weight = float(ctrl_cost_weight)
         self._set_reward_and_termination(

@@ -34,14 +34,30 @@ class TrajectoryFormatError(WlEnvsError, ValueError):
 
 
 class PlanningError(WlEnvsError, RuntimeError):
-    """A trajectory optimization that did not converge.
+    """A trajectory optimization that did not converge, or whose solution fails the feasibility
+    check.
 
     Attributes:
-        status: the solver's return status (e.g. IPOPT's "Maximum_CpuTime_Exceeded").
+        status: the solver's return status (e.g. IPOPT's "Maximum_CpuTime_Exceeded"), or
+            "Check_Failed" for a converged solve whose plan fails the check.
         last_iterate: the decision vector where the solver stopped.
         stats: the solver statistics.
+        violations: the feasibility check of that iterate ({family: largest violation}; empty
+            when it was not checked) and `failed`, the families over their tolerance.
+        trajectory: that iterate sampled as a `Trajectory` (None when it was not), to inspect or
+            to start another solve from.
     """
 
-    def __init__(self, message: str, status: str = "", last_iterate=None, stats: dict | None = None):
+    def __init__(
+        self,
+        message: str,
+        status: str = "",
+        last_iterate=None,
+        stats: dict | None = None,
+        violations: dict | None = None,
+        failed: tuple[str, ...] = (),
+        trajectory=None,
+    ):
         super().__init__(message)
         self.status, self.last_iterate, self.stats = status, last_iterate, stats or {}
+        self.violations, self.failed, self.trajectory = violations or {}, tuple(failed), trajectory

@@ -1,15 +1,23 @@
-"""References for the envs: the cached TO trajectory of a scenario when one is shipped, else a
-*provisional kinematic reference* (``source: "kinematic"``).
+"""References for the envs: which trajectory an env tracks (`resolve_reference`: a shipped TO
+plan, one cached on disk, one planned on demand, or the kinematic reference when asked for), and
+the *provisional kinematic reference* (``source: "kinematic"``).
 
 The kinematic reference is not dynamically consistent: the base follows a cubic Hermite curve
 from start to goal pose under a minimum-jerk timing, wheels keep their nominal offsets under the
 base, swings are 10 cm sine bumps placed by the gait's contact schedule, and the contact forces
-split m (a + g) evenly over the wheels in contact. It exists so that the env, the metric and the
-controllers have something to track before the trajectory optimizer (planners/) replaces it.
-"""
+split m (a + g) evenly over the wheels in contact. It is the benchmark's ``kinematic`` reference
+quality and the TO's heuristic initialization; an env tracks it only when asked for
+(``reference="kinematic"``)."""
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import hashlib
+import json
+import logging
+import os
+import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -17,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from wl_envs.constants import GRAVITY_W
-from wl_envs.errors import ConfigError, UnknownNameError
+from wl_envs.errors import ConfigError, PlanningError, UnknownNameError, WlEnvsError
 from wl_envs.gaits import ContactSchedule, periodic_schedule, terrain_schedule
 from wl_envs.robot.params import LEGS, RobotParams
 from wl_envs.scenarios import SCENARIOS, Scenario
@@ -220,12 +228,152 @@ def load_reference_variant(name: str, params: RobotParams, variant: str) -> Traj
     return trajectory
 
 
-def load_reference(scenario: Scenario, params: RobotParams) -> Trajectory:
-    """The shipped (TO) reference of a registered, unmodified scenario when one exists and was
-    planned for this robot's mass; otherwise the provisional kinematic reference."""
-    path = cached_reference_path(scenario.name)
-    if scenario.name in SCENARIOS and SCENARIOS[scenario.name] == scenario and path.exists():
-        trajectory = Trajectory.load(path)
-        if abs(trajectory.meta["mass"] - params.total_mass) < 1e-9:
-            return trajectory
-    return kinematic_reference(scenario, params)
+REFERENCE_KINDS = {
+    "to": "the TO reference (planner config `TOConfig`): shipped, cached on disk, or planned on demand",
+    "relaxed": "the TO with the thesis's coarse settings (`relaxed_config`): shipped, cached, or planned",
+    "kinematic": "the provisional kinematic reference (not dynamically consistent; never planned)",
+}
+"""What ``gym.make(..., reference=...)`` accepts besides a `Trajectory`."""
+
+CACHE_ENV = "WL_ENVS_CACHE"
+"""The environment variable that moves the on-demand reference cache (`reference_cache_dir`)."""
+
+_PLANNING_SOURCES = ("planners", "wl_envs/robot", "wl_envs/terrain.py", "wl_envs/scenarios.py", "wl_envs/gaits.py")
+_PLANNING_SOURCES += ("wl_envs/reference.py", "wl_envs/trajectory.py", "wl_envs/constants.py", "wl_envs/rotations.py")
+
+log = logging.getLogger("wl_envs.reference")
+
+
+def reference_cache_dir() -> Path:
+    """Where on-demand plans are kept: ``$WL_ENVS_CACHE/references``, else
+    ``$XDG_CACHE_HOME/wl_envs/references``, else ``~/.cache/wl_envs/references``. Each plan is one
+    `Trajectory` pair (``<key>.npz`` + ``.json``) named by `reference_key`; delete the folder to
+    re-plan everything."""
+    root = os.environ.get(CACHE_ENV)
+    if not root:
+        root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wl_envs"
+    return Path(root) / "references"
+
+
+@functools.cache
+def planner_code_version() -> str:
+    """A hash of the source files a plan depends on (the planner, the robot, terrains, scenarios,
+    gaits, the trajectory format): editing any of them invalidates every cached plan."""
+    root = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    for entry in _PLANNING_SOURCES:
+        path = root / entry
+        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]
+        for f in files:
+            digest.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+def reference_key(scenario: Scenario, params: RobotParams, config) -> str:
+    """The content address of a plan: scenario (terrain included), robot, TO configuration and
+    `planner_code_version`, hashed (the cache file's stem: ``<scenario name>-<hash>``)."""
+    content = {
+        "scenario": {
+            f.name: (scenario.terrain.describe() if f.name == "terrain" else getattr(scenario, f.name))
+            for f in dataclasses.fields(scenario)
+            if f.name not in ("name", "description", "nominal_speed")
+        },
+        "robot": dataclasses.asdict(params),
+        "config": {"class": type(config).__name__, **dataclasses.asdict(config)},
+        "code": planner_code_version(),
+    }
+    text = json.dumps(content, sort_keys=True, default=repr)
+    return f"{scenario.name}-{hashlib.sha256(text.encode()).hexdigest()[:20]}"
+
+
+def shipped_reference(scenario: Scenario, params: RobotParams, kind: str = "to", mass_factor: float = 1.0):
+    """The shipped reference of a registered, unmodified `scenario` for the default robot in the set
+    of this `kind` and planner mass, or None."""
+    from wl_envs.robot.params import default_robot_params
+
+    if SCENARIOS.get(scenario.name) != scenario or params != default_robot_params():
+        return None
+    for name, spec in REFERENCE_VARIANTS.items():
+        if spec.source == kind and abs(spec.mass_factor - mass_factor) < 1e-12:
+            if cached_reference_path(scenario.name, name).exists():
+                return load_reference_variant(scenario.name, params, name)
+    return None
+
+
+def resolve_reference(
+    scenario: Scenario,
+    params: RobotParams,
+    reference: str | Trajectory = "to",
+    mass_factor: float = 1.0,
+    cache_dir: Path | None = None,
+) -> Trajectory:
+    """The reference an env of `scenario` tracks: the one path for ``gym.make``, the expert, the
+    WBC alone and ``wl-bench``.
+
+    Args:
+        scenario: the scenario (registered or custom).
+        params: the simulated robot.
+        reference: a `Trajectory` (returned as given), or a kind of `REFERENCE_KINDS`:
+            ``"kinematic"`` builds the provisional kinematic reference; ``"to"`` and ``"relaxed"``
+            give the shipped plan of a registered, unmodified scenario for the default robot,
+            else the plan cached in `reference_cache_dir` under its `reference_key`, else plan it
+            now (`planners.to.solver.plan`: a log line on ``wl_envs.reference`` says so and how
+            long it took; tens of seconds, most of it building the NLP) and cache it.
+        mass_factor: plan for this factor times the robot's mass (0.5: the half-mass plans).
+        cache_dir: the cache folder (default `reference_cache_dir()`).
+
+    Raises `PlanningError` when the TO fails or its plan fails the fine-grid check (the message
+    says why; ``reference="kinematic"`` tracks the provisional reference instead), `ConfigError`
+    for a kind not in `REFERENCE_KINDS`.
+    """
+    if isinstance(reference, Trajectory):
+        return reference
+    if reference not in REFERENCE_KINDS:
+        raise UnknownNameError("reference", reference, [*REFERENCE_KINDS, "a Trajectory"])
+    if reference == "kinematic":
+        return kinematic_reference(scenario, params)
+    shipped = shipped_reference(scenario, params, reference, mass_factor)
+    if shipped is not None:
+        return shipped
+    from planners.to.formulation import TOConfig, relaxed_config
+
+    mass = None if mass_factor == 1.0 else mass_factor * params.total_mass
+    config = (relaxed_config if reference == "relaxed" else TOConfig)(mass=mass)
+    path = (Path(cache_dir) if cache_dir is not None else reference_cache_dir()) / (
+        reference_key(scenario, params, config) + ".npz"
+    )
+    if path.exists():
+        try:
+            return Trajectory.load(path)
+        except WlEnvsError as e:  # a damaged file is planned again
+            log.warning("the cached reference %s is unreadable (%s); planning it again", path, e)
+    return _plan_and_cache(scenario, params, config, path)
+
+
+def _plan_and_cache(scenario: Scenario, params: RobotParams, config, path: Path) -> Trajectory:
+    from planners.to.solver import plan
+
+    log.warning("no %s reference of %s cached: planning it (TO, typically 10-90 s) into %s", config.source,
+                scenario.name, path)  # fmt: skip
+    t0 = time.perf_counter()
+    try:
+        result = plan(scenario, params, config)
+    except PlanningError as e:
+        raise PlanningError(
+            f"no {config.source} reference for {scenario.name}: {e}; pass reference='kinematic' to track the "
+            "provisional kinematic reference instead",
+            status=e.status,
+            last_iterate=e.last_iterate,
+            stats=e.stats,
+            violations=e.violations,
+            failed=e.failed,
+            trajectory=e.trajectory,
+        ) from e
+    st = result.stats
+    log.warning(
+        "planned %s in %.1f s (build %.1f s, solve %.1f s, %d iterations; checked); cached as %s",
+        scenario.name, time.perf_counter() - t0, st["build_time_s"], st["solve_time_s"], st["iterations"], path,
+    )  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    result.trajectory.save(path)
+    return result.trajectory

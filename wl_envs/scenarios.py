@@ -9,7 +9,9 @@ base plus the robot's nominal standing height (`Scenario.start_pose(params)`).
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -143,6 +145,13 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 _SCENARIO_KEYS = {"goal_xy", "goal_yaw", "start_xy", "start_yaw", "duration", "gait", "nominal_speed", "terrain"}
+_COORDINATE_KEYS = {
+    "goal_x": ("goal_xy", 0),
+    "goal_y": ("goal_xy", 1),
+    "start_x": ("start_xy", 0),
+    "start_y": ("start_xy", 1),
+}
+"""Single coordinates of the start and goal positions, accepted as keywords of their own."""
 
 
 def scenario_names() -> list[str]:
@@ -153,7 +162,8 @@ def make_scenario(name: str, **overrides) -> Scenario:
     """The registered scenario `name`, with keyword overrides.
 
     Accepted keywords: the `Scenario` fields ``goal_xy``, ``goal_yaw``, ``start_xy``,
-    ``start_yaw``, ``duration``, ``gait``, ``nominal_speed``, ``terrain`` (a `Terrain`), and any
+    ``start_yaw``, ``duration``, ``gait``, ``nominal_speed``, ``terrain`` (a `Terrain`), one
+    coordinate of a position (``goal_x``, ``goal_y``, ``start_x``, ``start_y`` [m]), and any
     field of the scenario's terrain (e.g. ``gap_width``, ``step_height``, ``friction``).
     A scenario that differs from its default gets the name ``<name>-custom``.
     """
@@ -162,6 +172,15 @@ def make_scenario(name: str, **overrides) -> Scenario:
     base = SCENARIOS[name]
     if not overrides:
         return base
+    coordinates = {k: overrides.pop(k) for k in list(overrides) if k in _COORDINATE_KEYS}
+    for key in coordinates:
+        if _COORDINATE_KEYS[key][0] in overrides:
+            raise ConfigError(f"give {_COORDINATE_KEYS[key][0]} or {key}, not both")
+    for key, value in coordinates.items():
+        field, axis = _COORDINATE_KEYS[key]
+        xy = list(overrides.get(field, getattr(base, field)))
+        xy[axis] = value
+        overrides[field] = xy
     terrain = overrides.pop("terrain", base.terrain)
     if not isinstance(terrain, Terrain):
         raise ConfigError(f"terrain must be a Terrain instance, got {type(terrain).__name__}")
@@ -171,7 +190,7 @@ def make_scenario(name: str, **overrides) -> Scenario:
     if unknown:
         raise ConfigError(
             f"unknown scenario argument(s) {sorted(unknown)} for {name!r}; accepted: "
-            f"{sorted(_SCENARIO_KEYS - {'terrain'})} and the terrain's {sorted(terrain_fields)}"
+            f"{sorted(_SCENARIO_KEYS - {'terrain'} | set(_COORDINATE_KEYS))} and the terrain's {sorted(terrain_fields)}"
         )
     if terrain_kwargs:
         terrain = dataclasses.replace(terrain, **terrain_kwargs)
@@ -180,3 +199,89 @@ def make_scenario(name: str, **overrides) -> Scenario:
             overrides[key] = tuple(float(v) for v in overrides[key])
     custom = dataclasses.replace(base, terrain=terrain, **overrides)
     return custom if custom == base else dataclasses.replace(custom, name=f"{name}-custom")
+
+
+def _spec_items(spec: str) -> tuple[str, dict]:
+    """(name, overrides) of a scenario spec (see `parse_scenario`), values still unvalidated."""
+    if not isinstance(spec, str) or not spec.strip():
+        raise ConfigError(f"a scenario spec is a name, NAME:key=value,... or a .json file; got {spec!r}")
+    spec = spec.strip()
+    if spec.endswith(".json"):
+        try:
+            data = json.loads(Path(spec).read_text())
+        except (OSError, ValueError) as e:
+            raise ConfigError(f"cannot read the scenario file {spec!r}: {e}") from None
+        if not isinstance(data, dict) or not isinstance(data.get("scenario"), str):
+            raise ConfigError(f'scenario file {spec!r}: expected {{"scenario": NAME, key: value, ...}}')
+        overrides = {k: v for k, v in data.items() if k != "scenario"}
+        for field in ("goal_xy", "start_xy"):  # as coordinates, so that a spec string can say the same
+            if field in overrides:
+                xy = overrides.pop(field)
+                if not (isinstance(xy, list) and len(xy) == 2):
+                    raise ConfigError(f"scenario file {spec!r}: {field} must be [x, y], got {xy!r}")
+                overrides[field[:-1]], overrides[field[:-2] + "y"] = xy
+        return data["scenario"], overrides
+    name, _, rest = spec.partition(":")
+    overrides: dict = {}
+    for item in filter(None, (p.strip() for p in rest.split(","))):
+        key, eq, value = item.partition("=")
+        key, value = key.strip(), value.strip()
+        if not eq or not key or not value:
+            raise ConfigError(f"scenario spec {spec!r}: {item!r} is not key=value")
+        if key in overrides:
+            raise ConfigError(f"scenario spec {spec!r}: {key!r} given twice")
+        overrides[key] = value
+    if ":" in spec and not overrides:
+        raise ConfigError(f"scenario spec {spec!r}: no key=value after ':'")
+    return name.strip(), overrides
+
+
+def _typed(spec: str, key: str, value):
+    if key == "gait":
+        return str(value)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"scenario spec {spec!r}: {key}={value!r} is not a number") from None
+
+
+def parse_scenario(spec: str) -> Scenario:
+    """The scenario a spec names: ``"Gap"``; a registered name with overrides,
+    ``"Gap:gap_width=0.3,goal_x=2.2"`` (the keywords of `make_scenario`; numbers are floats,
+    ``gait`` a name); or a ``.json`` file, ``{"scenario": "Gap", "gap_width": 0.3,
+    "goal_xy": [2.2, 0.0]}``. Raises `UnknownNameError` / `ConfigError` naming what was wrong, as
+    `make_scenario` and ``gym.make`` do."""
+    name, overrides = _spec_items(spec)
+    return make_scenario(name, **{k: _typed(spec, k, v) for k, v in overrides.items()})
+
+
+def canonical_spec(spec: str) -> str:
+    """`spec` (or a scenario file) as one string with its overrides sorted and numbers written
+    alike (``"Gap:gap_width=0.3,goal_x=2.2"``): the name of a custom scenario in the benchmark's
+    rows; a registered name stays as it is. Validated by `parse_scenario`."""
+    parse_scenario(spec)
+    name, overrides = _spec_items(spec)
+    base = SCENARIOS[name]
+
+    def default(key):
+        if key in _COORDINATE_KEYS:
+            field, axis = _COORDINATE_KEYS[key]
+            return getattr(base, field)[axis]
+        return getattr(base, key) if hasattr(base, key) else getattr(base.terrain, key)
+
+    typed = {k: _typed(spec, k, v) for k, v in overrides.items()}
+    items = {k: (v if k == "gait" else repr(v)) for k, v in typed.items() if v != default(k)}
+    return name + (":" + ",".join(f"{k}={items[k]}" for k in sorted(items)) if items else "")
+
+
+def split_specs(text: str) -> list[str]:
+    """A comma list of scenario specs: ``"Drive,Gap:gap_width=0.3,goal_x=2.2,Stairs"`` ->
+    ``["Drive", "Gap:gap_width=0.3,goal_x=2.2", "Stairs"]`` (an item with ``=`` belongs to the spec
+    before it)."""
+    specs: list[str] = []
+    for item in (p.strip() for p in text.split(",")):
+        if "=" in item and ":" not in item and specs:
+            specs[-1] += "," + item
+        elif item:
+            specs.append(item)
+    return specs

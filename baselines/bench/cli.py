@@ -11,9 +11,9 @@ import wl_envs
 from baselines.bench.conditions import CONDITIONS, REFERENCES
 from baselines.bench.controllers import CONTROLLERS
 from baselines.bench.episode import RESET_NOISE
-from baselines.bench.runner import PRESETS, Block, make_tasks, parse_controllers, parse_names, run
+from baselines.bench.runner import PRESETS, Block, make_tasks, parse_controllers, parse_names, parse_scenarios, run
 from baselines.executor import BACKENDS
-from wl_envs.errors import WlEnvsError
+from wl_envs.errors import PlanningError, WlEnvsError
 
 DEFAULT_OUT = {"quick": Path("runs/bench-quick"), "full": Path("runs/bench-full")}
 
@@ -35,7 +35,12 @@ def build_parser() -> argparse.ArgumentParser:
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="the default preset (a few minutes on 2 cores)")
     mode.add_argument("--full", action="store_true", help="the committed table's preset (about an hour on 2 cores)")
-    parser.add_argument("--scenarios", default="all", help=f"comma list or 'all' ({', '.join(wl_envs.SCENARIOS)})")
+    parser.add_argument(
+        "--scenarios",
+        default="all",
+        help=f"comma list or 'all' ({', '.join(wl_envs.SCENARIOS)}); a custom scenario as NAME:key=value,... "
+        "(Gap:gap_width=0.3,goal_x=2.2) or a .json scenario file, its TO reference planned on first use and cached",
+    )
     parser.add_argument(
         "--controllers",
         default="all",
@@ -74,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     preset = "full" if args.full else "quick"
     try:
-        scenarios = parse_names(args.scenarios, wl_envs.SCENARIOS, "scenario")
+        scenarios = parse_scenarios(args.scenarios)
         specs = list(CONTROLLERS) if args.controllers.strip() == "all" else args.controllers.split(",")
         controllers = parse_controllers([s for s in specs if s.strip()])
         blocks = PRESETS[preset]
@@ -118,6 +123,9 @@ def main(argv: list[str] | None = None) -> int:
         print("wl-bench: interrupted; the finished episodes are kept, a rerun with the same --out resumes",
               file=sys.stderr)  # fmt: skip
         return 130
+    except PlanningError as e:
+        print(f"wl-bench: {e}", file=sys.stderr)
+        return 2
     print((out / "tracking_table.md").read_text())
     print(f"wl-bench: tables in {out}")
     if args.publish is not None:

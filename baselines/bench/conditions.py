@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from wl_envs.errors import ConfigError
 from wl_envs.robot.params import RobotParams
-from wl_envs.scenarios import SCENARIOS
+from wl_envs.scenarios import parse_scenario
 from wl_envs.trajectory import Trajectory
 
 REFERENCES: dict[str, str] = {
@@ -132,15 +132,16 @@ CONDITIONS: dict[str, Condition] = {
 
 
 def task_reference(scenario: str, reference: str, condition: Condition, robot: RobotParams) -> Trajectory:
-    """The reference an episode's controllers are given (and scored against)."""
-    from wl_envs.reference import kinematic_reference, load_reference_variant
+    """The reference an episode's controllers are given (and scored against): `scenario` is a
+    scenario spec (`wl_envs.scenarios.parse_scenario`), its TO plans shipped, cached or planned
+    on demand by the one path every env takes (`wl_envs.reference.resolve_reference`)."""
+    from wl_envs.reference import REFERENCE_VARIANTS, resolve_reference
 
     if reference not in condition.references:
         raise ConfigError(
             f"condition {condition.name!r} is defined for references {', '.join(condition.references)}, "
             f"not {reference!r}"
         )
-    if reference == "kinematic":
-        return kinematic_reference(SCENARIOS[scenario], robot)
     variant = "relaxed" if reference == "relaxed" else condition.reference_variant
-    return load_reference_variant(scenario, robot, variant)
+    factor = REFERENCE_VARIANTS[variant].mass_factor if reference != "kinematic" else 1.0
+    return resolve_reference(parse_scenario(scenario), robot, reference, mass_factor=factor)

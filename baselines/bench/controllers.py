@@ -17,7 +17,7 @@ import re
 from collections.abc import Callable
 
 from wl_envs.errors import ConfigError, UnknownNameError
-from wl_envs.scenarios import SCENARIOS
+from wl_envs.scenarios import parse_scenario
 
 
 def _wbc_only(env):
@@ -41,7 +41,7 @@ def _learned_reference(env):
 def _learned_reference_supports(scenario: str) -> bool:
     from baselines.learned_reference import supports
 
-    return supports(SCENARIOS[scenario])
+    return supports(parse_scenario(scenario))
 
 
 CONTROLLERS: dict[str, Callable] = {"expert": _expert, "wbc_only": _wbc_only, "learned_reference": _learned_reference}

@@ -16,6 +16,7 @@ from baselines.bench.conditions import CONDITIONS, task_reference
 from baselines.bench.controllers import check_policy, resolve
 from controllers.policy import rollout
 from wl_envs.files import atomic_write
+from wl_envs.scenarios import parse_scenario
 
 KEY = ["scenario", "controller", "reference", "condition", "seed"]
 
@@ -70,7 +71,8 @@ def make_env(task: Task, reset_noise_scale: float = RESET_NOISE):
         "reset_noise_scale": reset_noise_scale,
         "reference": task_reference(task.scenario, task.reference, condition, robot),
     }
-    env, params = gym.make(wl_envs.env_id(task.scenario), **kwargs), {}
+    scenario = parse_scenario(task.scenario)
+    env, params = gym.make(wl_envs.env_id(task.scenario.partition(":")[0]), scenario=scenario, **kwargs), {}
     if condition.wrap is not None:
         env, params = condition.wrap(env, rng)
     return env, params

@@ -14,7 +14,7 @@ import pandas as pd
 from tqdm import tqdm
 
 import wl_envs
-from baselines.bench.conditions import CONDITIONS, REFERENCES
+from baselines.bench.conditions import CONDITIONS, REFERENCES, task_reference
 from baselines.bench.controllers import resolve, spec_of, split_spec, supports
 from baselines.bench.episode import RESET_NOISE, Task, run_task
 from baselines.bench.records import frame, scan, write_episodes
@@ -22,6 +22,7 @@ from baselines.bench.tables import actuation_table, timing_table, tracking_table
 from baselines.executor import execute
 from wl_envs.errors import ConfigError, UnknownNameError
 from wl_envs.files import atomic_write
+from wl_envs.scenarios import canonical_spec, split_specs
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,21 @@ def parse_names(value: str | Iterable[str], valid, kind: str) -> list[str]:
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise ConfigError(f"{kind} listed twice: {', '.join(duplicates)}")
+    return names
+
+
+def parse_scenarios(value: str | Iterable[str]) -> list[str]:
+    """Scenario specs (a comma list, 'all', or an iterable; `wl_envs.scenarios.split_specs`), each
+    validated and written in its canonical form (`canonical_spec`): the rows' ``scenario``."""
+    specs = split_specs(value) if isinstance(value, str) and value.strip() != "all" else value
+    if isinstance(specs, str):
+        specs = list(wl_envs.SCENARIOS)
+    names = [canonical_spec(s) for s in specs]
+    if not names:
+        raise ConfigError(f"no scenario given; valid scenarios are: {', '.join(wl_envs.SCENARIOS)} (or 'all')")
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise ConfigError(f"scenario listed twice: {', '.join(duplicates)}")
     return names
 
 
@@ -128,6 +144,25 @@ def write_tables(df: pd.DataFrame, out: Path, metadata: dict | None = None) -> s
     return table
 
 
+def prepare_references(tasks: Iterable[Task], quiet: bool = False) -> None:
+    """Find or plan, once and here, the TO references of the custom scenarios among `tasks`
+    (`wl_envs.reference.resolve_reference` caches them on disk; every worker then loads them
+    instead of planning the same one). Raises `PlanningError` when one cannot be planned, before
+    any episode runs."""
+    from wl_envs.robot.params import default_robot_params
+
+    seen = set()
+    for task in tasks:
+        condition = CONDITIONS[task.condition]
+        key = (task.scenario, task.reference, condition.reference_variant)
+        if ":" not in task.scenario or task.reference == "kinematic" or key in seen:
+            continue
+        seen.add(key)
+        if not quiet:
+            print(f"wl-bench: the {task.reference} reference of {task.scenario} ({condition.reference_variant})")
+        task_reference(task.scenario, task.reference, condition, default_robot_params())
+
+
 def run(
     tasks: list[Task],
     out: Path,
@@ -156,6 +191,7 @@ def run(
     todo = [t for t in tasks if rows.get(t.key, {}).get("status") != "ok"]
     if not quiet:
         print(f"wl-bench: {len(todo)} episodes to run, {len(tasks) - len(todo)} already recorded in {episodes}")
+    prepare_references(todo, quiet)
     failed: list[dict] = []
     bar = tqdm(total=len(todo), unit="episode", disable=quiet or not todo)
     last_write = [time.monotonic()]
@@ -212,6 +248,6 @@ def evaluate(
         tuple(parse_names(conditions, CONDITIONS, "condition")),
         int(seeds),
     )
-    tasks = make_tasks(parse_names(scenarios, wl_envs.SCENARIOS, "scenario"), parse_controllers(controllers), [block])
+    tasks = make_tasks(parse_scenarios(scenarios), parse_controllers(controllers), [block])
     df, _ = run(tasks, Path(out), **{"figures": False, **kwargs})
     return df

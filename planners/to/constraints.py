@@ -18,7 +18,7 @@ import numpy as np
 
 from planners.to.joint_speed import leg_geometry, leg_joint_rates
 from planners.to.splines import euler_rates_matrix, hermite, rotation_matrix
-from wl_envs.constants import GRAVITY_W, STANDARD_GRAVITY
+from wl_envs.constants import FRICTION_FACETS, GRAVITY_W, STANDARD_GRAVITY
 from wl_envs.robot.params import LEGS
 
 if TYPE_CHECKING:
@@ -166,13 +166,22 @@ def unilateral(nlp: NlpFormulation) -> None:
 
 
 def friction(nlp: NlpFormulation) -> None:
-    """In contact: the friction pyramid about the terrain normal (2.10-2.11)."""
-    mu = nlp.mu
+    """In contact: the friction pyramid about the terrain normal (2.10-2.11), with
+    `wl_envs.constants.FRICTION_FACETS` facets inscribed in the cone |f_t| <= mu f_n.
+
+    The thesis's (and TOWR's) pyramid bounds the rolling and lateral components by mu f_n each,
+    which lets the tangential force reach sqrt(2) mu f_n: the shipped PaceForward and
+    OverlapWalkCurve plans reached 1.13 and 1.06 mu f_n (up to 1.41 between the knots), outside
+    the cone MuJoCo simulates. The facets come in opposite pairs, so each direction d_k gives
+    -a f_n <= d_k . f_t <= a f_n with a = mu cos(pi / facets)."""
+    half = FRICTION_FACETS // 2
+    apothem = nlp.mu * np.cos(np.pi / FRICTION_FACETS)
+    angles = np.pi * np.arange(half) / half
+    directions = np.round(np.stack([np.cos(angles), np.sin(angles)], -1), 15)  # exact zeros on the axes
     for f, n, lateral, roll in _force_rows(nlp):
         fn, ft, fl = ca.dot(f, n), ca.dot(f, roll), ca.dot(f, lateral)
-        nlp.add(
-            "friction", ca.vertcat(mu * fn - ft, mu * fn + ft, mu * fn - fl, mu * fn + fl) / nlp.f_scale, 0.0, np.inf
-        )
+        rows = [apothem * fn + sign * (c * ft + s * fl) for c, s in directions for sign in (-1.0, 1.0)]
+        nlp.add("friction", ca.vertcat(*rows) / nlp.f_scale, 0.0, np.inf)
 
 
 def traction(nlp: NlpFormulation) -> None:

@@ -14,7 +14,8 @@ dynamics_angular   m g 0.3m  |I dw + w x I w - sum (p - c) x f| / (0.3 m g), c =
 terrain            m         |z - h(x, y)| of wheels in contact (the planner's surface)
 rolling            m/s       |v . l| of wheels in contact (l: lateral axis of the contact frame)
 unilateral         N         max(0, -f . n)
-friction           N         max(0, |f . t| - mu f . n, |f . l| - mu f . n)
+friction           N         max(0, |f_tangential| - mu f . n): the cone itself (the NLP's pyramid
+                             is inscribed in it)
 traction           N         max(0, |f . t| - tau_max / r)
 swing_force        N         |f| of wheels in the air
 wheel_clearance    m         depth of a swinging wheel's disc (radius r, in the heading's plane,
@@ -164,7 +165,7 @@ def _contact(sample: dict, terrain, robot, mu: float) -> dict[str, float]:
         "terrain": _worst(np.abs(p[..., 2] - h), contact),
         "rolling": _worst(np.abs(np.einsum("nkj,nkj->nk", v, lateral)), contact),
         "unilateral": _worst(np.maximum(-fn, 0.0), contact),
-        "friction": _worst(np.maximum(np.maximum(np.abs(ft), np.abs(fl)) - mu * fn, 0.0), contact),
+        "friction": _worst(np.maximum(np.hypot(ft, fl) - mu * fn, 0.0), contact),
         "traction": _worst(np.maximum(np.abs(ft) - robot.max_traction_force, 0.0), contact),
         "swing_force": _worst(np.linalg.norm(f, axis=-1), ~contact),
     }
@@ -234,7 +235,12 @@ def feasibility_report(result, dt: float = 0.01) -> dict[str, float]:
     )
 
 
+def failures(report: dict[str, float], tolerances: dict[str, float] | None = None) -> dict[str, tuple[float, float]]:
+    """The families over their tolerance: {family: (violation, tolerance)} (NaN counts as over)."""
+    tol = DEFAULT_TOLERANCES if tolerances is None else tolerances
+    return {k: (report[k], tol[k]) for k in tol if k in report and not report[k] <= tol[k]}
+
+
 def passes(report: dict[str, float], tolerances: dict[str, float] | None = None) -> bool:
     """True when every family's violation is within its tolerance."""
-    tol = DEFAULT_TOLERANCES if tolerances is None else tolerances
-    return all(report[k] <= tol[k] for k in tol if k in report)
+    return not failures(report, tolerances)

@@ -98,6 +98,9 @@ class TOConfig:
             (principal moments, [kg m^2]) in the plan (the half-mass references); None: the
             model's.
         max_iter, max_cpu_time, tol: IPOPT limits.
+        check_dt: step of the feasibility check a plan must pass to be returned
+            (`planners.to.feasibility`; 0.01 s, finer than the knots; the relaxed config checks at
+            its own 0.04 s collocation step).
     """
 
     base_poly_duration: float = 0.05
@@ -134,6 +137,7 @@ class TOConfig:
     max_iter: int = 500
     max_cpu_time: float = 60.0
     tol: float = 1e-6
+    check_dt: float = 0.01
 
     source: ClassVar[str] = "to"
     """The `source` its plans' metadata records (a class attribute, not a setting)."""
@@ -150,6 +154,7 @@ class RelaxedTOConfig(TOConfig):
     base_poly_duration: float = 0.1
     dynamics_dt: float = 0.04
     constraints: tuple[str, ...] = RELAXED_CONSTRAINTS
+    check_dt: float = 0.04
 
     source: ClassVar[str] = "relaxed"
 
@@ -178,7 +183,7 @@ def relaxed_config(**overrides) -> RelaxedTOConfig:
 
     Measured on the seven registered scenarios (the shipped ``relaxed`` references): all converge
     with these settings unchanged; their largest linear dynamics violation on the 0.01 s grid is
-    0.41 m g on the trots, 0.098-0.12 m g on the pace, the overlap walk, the gap and the stairs,
+    0.41 m g on the trots, 0.080-0.13 m g on the pace, the overlap walk, the gap and the stairs,
     and 0.0065 m g on the drive (its base acceleration is small and smooth, so it still passes
     the 0.01 s check); at the 0.04 s points, linear and angular, below 1e-6 m g; the joint speeds
     after IK within the limits (legs 7.3 rad/s at most, wheels 36). Without `hip_torque` the

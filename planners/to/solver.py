@@ -2,11 +2,12 @@
 "relaxed" with `planners.to.formulation.relaxed_config`).
 
 `plan(scenario)` builds the NLP from the gait's smart initialization (or a given Trajectory or
-decision vector), solves it, and raises `PlanningError` (with IPOPT's status and the last
-iterate) when IPOPT does not report success -- unless it stopped at its iteration or CPU cap on
-an iterate that meets the constraints and passes the 0.01 s check: that plan is returned, flagged
-``accepted_at_cap`` in its stats and metadata.
-"""
+decision vector), solves it, checks the plan on the config's fine grid (`planners.to.feasibility`)
+and returns it only if it passes. It raises `PlanningError` (with IPOPT's status, the last iterate
+and, once checked, its violations) when IPOPT does not report success or the plan fails the check
+-- except that a solve stopped at its iteration or CPU cap on an iterate that meets the
+constraints and passes the check is returned, flagged ``accepted_at_cap`` in its stats and
+metadata."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from planners.to.feasibility import feasibility_report, passes
+from planners.to.feasibility import failures, feasibility_report
 from planners.to.formulation import NlpFormulation, TOConfig
 from planners.to.initialization import guess_from_trajectory, heuristic_guess
 from wl_envs.errors import ConfigError, PlanningError
@@ -144,8 +145,9 @@ def plan(
     verbose: bool = False,
     multipliers: tuple[np.ndarray, np.ndarray] | None = None,
     model: ControlModel | None = None,
+    check: bool = True,
 ) -> TOResult:
-    """Solve the TO of `scenario`.
+    """Solve the TO of `scenario` and check the plan on a fine grid.
 
     Args:
         scenario: a `Scenario` or a registered name.
@@ -194,11 +196,11 @@ def plan(
     w = np.asarray(sol["x"]).ravel()
     stats = _solve_stats(nlp, sol, st, solve_s, build_s + setup_s)
     lam_g, lam_x = (np.asarray(sol[k]).ravel() for k in ("lam_g", "lam_x"))
-    if not st["success"] and _acceptable_at_cap(nlp, w, scenario, robot, mass, stats):
-        stats["accepted_at_cap"] = True
-        trajectory = to_trajectory(nlp, w, scenario, robot, mass, stats)
-        return TOResult(trajectory, w, nlp.layout.describe(), stats, nlp, lam_g, lam_x)
-    if not st["success"]:
+    at_cap = stats["status"] in CAP_STATUSES and stats["constraint_violation"] <= ACCEPT_VIOLATION
+    result = TOResult(
+        to_trajectory(nlp, w, scenario, robot, mass, stats), w, nlp.layout.describe(), stats, nlp, lam_g, lam_x
+    )
+    if not (st["success"] or at_cap):
         raise PlanningError(
             f"IPOPT did not solve {scenario.name}: {st['return_status']} after {st['iter_count']} iterations "
             f"(constraint violation {stats['constraint_violation']:.2e})",
@@ -206,25 +208,39 @@ def plan(
             last_iterate=w,
             stats=stats,
         )
-    trajectory = to_trajectory(nlp, w, scenario, robot, mass, stats)
-    return TOResult(trajectory, w, nlp.layout.describe(), stats, nlp, lam_g, lam_x)
+    if check or at_cap:
+        t0 = time.perf_counter()
+        report = feasibility_report(result, config.check_dt)
+        stats["check_time_s"] = time.perf_counter() - t0
+        result.trajectory.meta["feasibility"] = {f"dt_{config.check_dt}": report}
+        failed = failures(report)
+        if failed:
+            what = "stopped at its cap" if at_cap else "converged"
+            raise PlanningError(
+                f"the TO of {scenario.name} {what} ({st['return_status']}, {st['iter_count']} iterations) on a plan "
+                f"that fails the {config.check_dt} s feasibility check: "
+                + ", ".join(f"{k} {v:.3g} > {tol:g}" for k, (v, tol) in failed.items()),
+                status=st["return_status"] if at_cap else CHECK_FAILED,
+                last_iterate=w,
+                stats=stats,
+                violations=report,
+                failed=tuple(failed),
+                trajectory=result.trajectory,
+            )
+    if at_cap:
+        stats["accepted_at_cap"] = True
+    return result
 
+
+CHECK_FAILED = "Check_Failed"
+"""`PlanningError.status` of a converged solve whose plan fails the feasibility check."""
 
 CAP_STATUSES = ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
-"""IPOPT's words for a solve stopped by `TOConfig.max_iter` or `max_cpu_time`."""
-
-
-def _acceptable_at_cap(nlp: NlpFormulation, w: np.ndarray, scenario, robot, mass: float, stats: dict) -> bool:
-    """Whether the last iterate of a solve stopped at its iteration or CPU cap is a plan: it meets
-    the NLP's constraints to IPOPT's tolerance and passes the 0.01 s check (`planners.to.feasibility`).
-    Such a plan is returned flagged ``accepted_at_cap`` (its `stats` and metadata), not thrown away:
-    IPOPT can wander at a feasible point whose multipliers do not settle (the nominal Gap with the
-    composite body: feasible to 1e-8 from iteration ~50, its dual infeasibility rising to 1e2
-    under a backtracking line search)."""
-    if stats["status"] not in CAP_STATUSES or not stats["constraint_violation"] <= ACCEPT_VIOLATION:
-        return False
-    trial = TOResult(to_trajectory(nlp, w, scenario, robot, mass, stats), w, [], stats, nlp, None, None)
-    return passes(feasibility_report(trial))
+"""IPOPT's words for a solve stopped by `TOConfig.max_iter` or `max_cpu_time`. Such a solve's last
+iterate is a plan when it meets the NLP's constraints to IPOPT's tolerance and passes the check:
+IPOPT can wander at a feasible point whose multipliers do not settle (the nominal Gap with the
+composite body: feasible to 1e-8 from iteration ~50, its dual infeasibility rising to 1e2 under a
+backtracking line search). It is returned flagged ``accepted_at_cap``, not thrown away."""
 
 
 ACCEPT_VIOLATION = 1e-6

@@ -293,6 +293,9 @@ def test_ctrl_c_stops_within_seconds_with_tables_that_match_the_episodes(tmp_pat
     [
         (["--scenarios", ""], "no scenario given; valid scenarios are"),
         (["--scenarios", "Drive,Drive"], "scenario listed twice: Drive"),
+        (["--scenarios", "Gap:gap_width=0.3,gap_width=0.4"], "'gap_width' given twice"),
+        (["--scenarios", "Gap:gap_width=x"], "gap_width='x' is not a number"),
+        (["--scenarios", "Drive:goal_x=1,Drive:goal_x=1.0"], "scenario listed twice: Drive:goal_x=1.0"),
         (["--references", "towr"], "unknown reference 'towr'; valid references are: kinematic, relaxed, to"),
         (["--seeds", "0"], "--seeds must be >= 1, got 0"),
         (["--workers", "0"], "--workers must be >= 1, got 0"),
@@ -305,6 +308,29 @@ def test_bad_arguments_are_rejected_before_any_episode(argv, message, tmp_path, 
     with pytest.raises(SystemExit) as exit_:
         main([*argv, "--out", str(tmp_path / "out")])
     assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_a_custom_scenario_runs_end_to_end_on_its_planned_reference(tmp_path, reference_cache):
+    """Issue 19, item 3: a scenario with overrides is planned once (into the cache), tracked, and
+    scored under its canonical spec; its rows sort beside the registered scenarios."""
+    from wl_envs.reference import reference_key
+    from wl_envs.scenarios import parse_scenario
+
+    out = tmp_path / "bench"
+    spec = "Drive:goal_x=0.8,duration=1"
+    argv = ["--scenarios", f"Drive,{spec}", "--controllers", "wbc_only", "--references", "to", "--conditions",
+            "nominal", "--seeds", "1", "--no-figures", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    df = pd.read_csv(out / "episodes.csv")
+    assert sorted(df["scenario"]) == ["Drive", "Drive:duration=1.0,goal_x=0.8"] and df["success"].all()
+    custom = df[df["scenario"] != "Drive"].iloc[0]
+    assert custom["tracking_error_m"] < 0.01  # tracked, a 0.8 m drive in 1 s
+    from planners.to.formulation import TOConfig
+    from wl_envs.robot.params import default_robot_params
+
+    key = reference_key(parse_scenario(spec), default_robot_params(), TOConfig())
+    assert (reference_cache / f"{key}.npz").exists()
+    assert "| Drive:duration=1.0,goal_x=0.8 |" in (out / "tracking_table.md").read_text()
 
 
 def test_a_bare_run_never_writes_into_results(monkeypatch, tmp_path):

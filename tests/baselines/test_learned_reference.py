@@ -12,7 +12,7 @@ import wl_envs  # noqa: F401  (registers the envs)
 from baselines.learned_reference import LearnedReferencePolicy, learned_trajectory, supports
 from controllers.policy import rollout
 from wl_envs.errors import ConfigError
-from wl_envs.reference import load_reference
+from wl_envs.reference import resolve_reference
 from wl_envs.robot.params import default_robot_params
 from wl_envs.scenarios import make_scenario
 
@@ -27,7 +27,7 @@ def test_the_network_plans_what_the_to_plans(name):
     robot = default_robot_params()
     scenario = make_scenario(name)
     assert supports(scenario)
-    learned, to = learned_trajectory(scenario, robot), load_reference(scenario, robot)
+    learned, to = learned_trajectory(scenario, robot), resolve_reference(scenario, robot)
     assert learned.meta["source"] == "learned"
     assert learned.t.shape == to.t.shape  # one 50 Hz grid over the scenario's duration
     gap = np.linalg.norm(learned.base_pos - to.base_pos, axis=1).max()

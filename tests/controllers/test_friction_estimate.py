@@ -21,17 +21,18 @@ def _pace(mu_sim: float, **wbc):
 
 
 def test_a_friction_drop_is_detected_and_the_assumed_friction_falls_below_it():
-    # planned (and told) 0.8, simulated 0.5: told friction, the pace slides off its path
+    # planned (and told) 0.8, simulated 0.5: told friction, the pace slides along its path
     blind_env, blind, _, info = _pace(0.5, friction_adaptation=False)
-    assert not info["is_success"] and "friction_used" not in blind.info()
+    assert "friction_used" not in blind.info()
     env, policy, _, info = _pace(0.5)
     out = policy.info()
     assert out["friction_slips"] >= 1 and out["slip_speed_max_m_s"] > 0.4
     assert out["friction_used"] < 0.5, "the assumed friction stayed above the true one"
     assert not info["fell"] and info["is_success"]
-    # measured: 0.038 m adapted, 0.18 m told (0.017 m at the planned 0.8)
+    # measured on the reference planned inside the cone: 0.037 m adapted, 0.084 m told (the
+    # reference planned with the 4-sided pyramid: 0.038 m adapted, 0.18 m told and off the goal)
     error = env.unwrapped.tracking_errors().position_m
-    assert error < 0.06 and blind_env.unwrapped.tracking_errors().position_m > 3 * error
+    assert error < 0.05 and blind_env.unwrapped.tracking_errors().position_m > 2 * error
     # the next episode starts from the told friction again, in every force cone
     policy.reset()
     assert policy.friction_estimate.believed == 0.8 and policy.friction_estimate.slips == 0

@@ -140,7 +140,7 @@ def test_one_control_model_reaches_the_ik_the_to_the_mpc_and_the_wbc(monkeypatch
         return real_ik(trajectory, params, terrain)
 
     monkeypatch.setattr(policy_module, "solve_ik", recording_ik)
-    env = gym.make("wl_envs/Drive-v0", friction=0.5)
+    env = gym.make("wl_envs/Drive-v0", friction=0.5, reference="kinematic")
     simulated = env.unwrapped.robot
     heavier = ControlModel(dataclasses.replace(simulated, base_mass=simulated.base_mass + 5.0), friction=0.5)
     for model, friction, mass in ((None, 0.5, simulated.total_mass), (heavier, 0.5, simulated.total_mass + 5.0)):

@@ -185,7 +185,7 @@ def test_early_and_late_touchdown():
 
 
 def test_stands_ten_seconds(params):
-    env = WheeledLeggedEnv("Drive", goal_xy=(0.0, 0.0), duration=10.0, log_contact_forces=True)
+    env = WheeledLeggedEnv("Drive", goal_xy=(0.0, 0.0), duration=10.0, log_contact_forces=True, reference="kinematic")
     policy = WbcOnlyPolicy(env)
     _, terminated, _ = rollout(env, policy)
     assert not terminated

@@ -33,11 +33,12 @@ def test_the_relaxed_config_is_the_default_with_the_thesis_settings():
     assert "base_continuity" not in config.constraints and "hip_torque" not in config.constraints
     assert set(config.constraints) == set(ALL_CONSTRAINTS) - {"base_continuity", "hip_torque"}
     assert config.constraints == RELAXED_CONSTRAINTS
-    changed = {"base_poly_duration", "dynamics_dt", "constraints"}
+    changed = {"base_poly_duration", "dynamics_dt", "constraints", "check_dt"}
     for f in dataclasses.fields(TOConfig):
         if f.name not in changed:
             assert getattr(config, f.name) == getattr(default, f.name), f.name
     assert config.source == "relaxed" and default.source == "to"
+    assert (config.check_dt, default.check_dt) == (0.04, 0.01)  # checked at its own points, not between
     # the default is untouched: the fine grid's settings and every family
     assert (default.base_poly_duration, default.dynamics_dt, default.constraints) == (0.05, 0.05, ALL_CONSTRAINTS)
     # overrides go on top, and the result is still marked relaxed
@@ -121,7 +122,7 @@ def test_relaxed_dynamics_hold_at_the_points_and_break_between_them(name, shippe
 def test_the_trots_break_most(shipped):
     fine = {name: shipped[name].meta["feasibility"]["dt_0.01"]["dynamics_linear"] for name in SCENARIOS}
     assert fine["TrotForward"] == pytest.approx(0.406, abs=0.01) and fine["TrotCurve"] == pytest.approx(0.406, abs=0.01)
-    assert 0.09 < min(fine[n] for n in ("PaceForward", "OverlapWalkCurve", "Gap", "Stairs")) < 0.15
+    assert 0.08 < min(fine[n] for n in ("PaceForward", "OverlapWalkCurve", "Gap", "Stairs")) < 0.15
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))

@@ -358,3 +358,85 @@ def test_a_checked_iterate_at_the_iteration_cap_is_accepted_and_flagged(short_dr
     np.testing.assert_allclose(result.trajectory.base_pos, short_drive.trajectory.base_pos, atol=1e-4)
     with pytest.raises(PlanningError):
         plan(scenario, config=TOConfig(tol=1e-14, max_iter=1))
+
+
+# -- issue 19, item 1: plans only when checked; the friction pyramid inside the cone -------------
+def test_the_friction_check_measures_the_cone_not_the_pyramid(short_trot, params):
+    """Tangential forces of 0.95 mu f_n along both the rolling and the lateral axis passed the
+    thesis's per-axis pyramid; their resultant, 1.34 mu f_n, is outside the cone MuJoCo simulates,
+    and the check reports by how much."""
+    from planners.to.feasibility import check
+
+    nlp = short_trot.nlp
+    times = np.linspace(0.0, nlp.T, round(nlp.T / 0.01) + 1)
+    sample = short_trot.sample(times)
+    start, goal = nlp.scenario.start_pose(params), nlp.scenario.goal_pose(params)
+    box = (nlp.config.box_low, nlp.config.box_high)
+
+    def friction(s):
+        return check(s, nlp.terrain, params, nlp.mass, nlp.inertia, nlp.mu, start, goal, box, com_B=nlp.com_B)[
+            "friction"
+        ]
+
+    assert friction(sample) <= DEFAULT_TOLERANCES["friction"]
+    yaw = sample["base_euler"][:, 2]
+    rolling = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], -1)[:, None, :]  # flat ground: n = z
+    lateral = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros_like(yaw)], -1)[:, None, :]
+    fn = sample["wheel_force"][..., 2:3]
+    skewed = dict(sample, wheel_force=fn * np.array([0.0, 0.0, 1.0]) + 0.95 * nlp.mu * fn * (rolling + lateral))
+    expected = np.where(sample["contact"], (0.95 * np.sqrt(2) - 1.0) * nlp.mu * fn[..., 0], 0.0).max()
+    assert friction(skewed) == pytest.approx(expected, rel=1e-9) and expected > 10.0
+
+
+def test_the_nlp_pyramid_is_inscribed_in_the_cone(short_trot):
+    """Each force node has FRICTION_FACETS rows (an octagon with apothem mu cos(pi/8) f_n); at the
+    solution every node's tangential force is within mu cos(pi/8) f_n of every facet direction, so
+    within mu f_n in every direction."""
+    from wl_envs.constants import FRICTION_FACETS
+
+    nlp = short_trot.nlp
+    g = np.asarray(ca.Function("g", [nlp.w], [nlp.g])(short_trot.w)).ravel()
+    rows = np.array([f == "friction" for f in nlp.g_families])
+    unilateral = np.array([f == "unilateral" for f in nlp.g_families])
+    assert rows.sum() == FRICTION_FACETS * unilateral.sum()  # one octagon per force node
+    assert (g[rows] >= -1e-6).all()
+    # the octagon's rows of a node: a f_n -/+ d_k . f_t, so their mean is a f_n (a = mu cos(pi/8))
+    per_node = (g[rows] * nlp.f_scale).reshape(-1, FRICTION_FACETS)
+    fn = g[unilateral] * nlp.f_scale
+    np.testing.assert_allclose(per_node.mean(axis=1), nlp.mu * np.cos(np.pi / FRICTION_FACETS) * fn, atol=1e-6)
+    tangential_bound = np.abs(per_node - per_node.mean(axis=1, keepdims=True)).max(axis=1)  # max_k |d_k . f_t|
+    assert (tangential_bound <= nlp.mu * np.cos(np.pi / FRICTION_FACETS) * fn + 1e-6).all()
+
+
+def test_a_converged_plan_that_fails_the_check_is_refused_with_its_violations(short_drive, monkeypatch):
+    """`plan` returns checked plans only: held to a tolerance the short drive does not meet between
+    its knots (0.018 m g of linear dynamics), its converged solve raises, with the iterate and the
+    report."""
+    monkeypatch.setitem(DEFAULT_TOLERANCES, "dynamics_linear", 1e-3)
+    with pytest.raises(PlanningError, match=r"fails the 0\.01 s feasibility check: dynamics_linear") as err:
+        plan(short_drive.nlp.scenario)
+    e = err.value
+    assert e.status == "Check_Failed" and e.failed == ("dynamics_linear",) and e.stats["success"]
+    shipped_report = short_drive.trajectory.meta["feasibility"]["dt_0.01"]
+    assert e.violations["dynamics_linear"] == pytest.approx(shipped_report["dynamics_linear"], rel=1e-6)
+    assert e.violations["dynamics_linear"] > 1e-3
+    np.testing.assert_allclose(e.last_iterate, short_drive.w, atol=1e-8)
+    np.testing.assert_allclose(e.trajectory.base_pos, short_drive.trajectory.base_pos, atol=1e-8)
+    assert e.trajectory.meta["feasibility"]["dt_0.01"] == e.violations
+
+
+@pytest.mark.parametrize("variant", ["nominal", "half_mass", "relaxed"])
+def test_every_shipped_reference_stays_in_the_friction_cone(variant, params):
+    """Re-planned with the inscribed pyramid: on their 50 Hz samples no shipped reference asks a
+    wheel for more than mu f_n (the check's 2 N tolerance), where PaceForward and OverlapWalkCurve
+    asked 1.13 and 1.41 mu f_n."""
+    from wl_envs.scenarios import SCENARIOS
+
+    for name in SCENARIOS:
+        trajectory = load_reference_variant(name, params, variant)
+        p, f = trajectory.wheel_pos, trajectory.wheel_force
+        n = make_scenario(name).terrain.normal_smooth(p[..., 0], p[..., 1])
+        fn = np.einsum("nkj,nkj->nk", f, n)
+        ft = np.linalg.norm(f - fn[..., None] * n, axis=-1)
+        excess = np.where(trajectory.contact, ft - trajectory.meta["mu"] * fn, 0.0)
+        assert excess.max() <= DEFAULT_TOLERANCES["friction"], (name, excess.max())

@@ -66,7 +66,7 @@ def test_it_is_frozen_and_says_what_it_refuses(params):
 
 
 def test_from_env_is_what_the_env_says_not_what_a_wrapper_simulates():
-    env = TerrainFriction(gym.make("wl_envs/Gap-v0", friction=0.6, ideal_actuators=True), mu=0.3)
+    env = TerrainFriction(gym.make("wl_envs/Gap-v0", friction=0.6, ideal_actuators=True, reference="kinematic"), mu=0.3)
     model = ControlModel.from_env(env)
     assert (model.friction, model.envelope) == (0.6, False)  # the scenario's, not the simulated 0.3
     assert model.params == env.unwrapped.robot

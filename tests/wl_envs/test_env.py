@@ -51,7 +51,9 @@ def test_sb3_strictness(env_id):
 
 
 def test_same_seed_same_rollout_and_reset_is_independent():
-    env = gym.make("wl_envs/TrotForward-v0", action_mode="pd", duration=5.0, reset_noise_scale=0.02)
+    env = gym.make(
+        "wl_envs/TrotForward-v0", action_mode="pd", duration=5.0, reset_noise_scale=0.02, reference="kinematic"
+    )
     rng = np.random.default_rng(0)
     actions = rng.uniform(-0.3, 0.3, size=(200, 16))
     first = _rollout(env, actions, seed=11)
@@ -59,7 +61,9 @@ def test_same_seed_same_rollout_and_reset_is_independent():
     assert len(first) == 200
     np.testing.assert_array_equal(first, second)
     # what happened before a reset does not leak into the state after it
-    fresh = gym.make("wl_envs/TrotForward-v0", action_mode="pd", duration=5.0, reset_noise_scale=0.02)
+    fresh = gym.make(
+        "wl_envs/TrotForward-v0", action_mode="pd", duration=5.0, reset_noise_scale=0.02, reference="kinematic"
+    )
     obs_fresh, _ = fresh.reset(seed=5)
     obs_used, _ = env.reset(seed=5)
     np.testing.assert_array_equal(obs_fresh, obs_used)
@@ -166,7 +170,7 @@ def test_falling_terminates():
 
 
 def test_stands_five_seconds_under_a_pd_hold():
-    env = gym.make("wl_envs/Drive-v0", action_mode="pd", duration=6.0).unwrapped
+    env = gym.make("wl_envs/Drive-v0", action_mode="pd", duration=6.0, reference="kinematic").unwrapped
     env.reset(seed=0)
     for _ in range(25):  # 0.5 s to settle on the drives' sag
         env.step(np.zeros(16))

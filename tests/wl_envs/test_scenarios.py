@@ -33,7 +33,7 @@ def test_unknown_scenario_lists_the_valid_ones():
 
 
 def test_custom_scenarios_through_make():
-    env = gym.make("wl_envs/Gap-v0", gap_width=0.3, goal_xy=(2.2, 0.0))
+    env = gym.make("wl_envs/Gap-v0", gap_width=0.3, goal_xy=(2.2, 0.0), reference="kinematic")
     scenario = env.unwrapped.scenario
     assert scenario.name == "Gap-custom"
     assert scenario.terrain.gap_width == 0.3 and scenario.goal_xy == (2.2, 0.0)
@@ -109,3 +109,33 @@ def test_gap_and_stair_swings_cover_the_feature(params):
             for i in range(4):
                 k = np.flatnonzero(x[:, i] >= terrain.step_x)[0]
                 assert not ref.contact[k, i]
+
+
+def test_scenario_specs_name_variants_for_the_command_lines(tmp_path):
+    """``NAME:key=value,...`` and scenario files build the same variants as ``make_scenario``; the
+    canonical form sorts the overrides, writes numbers alike and drops the ones equal to the
+    default; a comma list keeps each spec's own overrides together."""
+    from wl_envs.scenarios import canonical_spec, parse_scenario, split_specs
+
+    want = make_scenario("Gap", gap_width=0.3, goal_xy=(2.2, 0.0))
+    assert parse_scenario("Gap:gap_width=0.3,goal_x=2.2") == want
+    (tmp_path / "gap.json").write_text('{"scenario": "Gap", "gap_width": 0.3, "goal_xy": [2.2, 0.0]}')
+    assert parse_scenario(str(tmp_path / "gap.json")) == want
+    assert parse_scenario("TrotForward:gait=pace").gait == "pace"
+    assert parse_scenario("Drive") is make_scenario("Drive")
+    for spec in ("Gap: goal_x=2.2, gap_width=.3", str(tmp_path / "gap.json"), "Gap:gap_width=0.3,goal_x=2.2,goal_y=0"):
+        assert canonical_spec(spec) == "Gap:gap_width=0.3,goal_x=2.2"
+    assert canonical_spec("Drive:goal_x=2") == "Drive"
+    assert split_specs("Drive,Gap:gap_width=0.3,goal_x=2.2,Stairs") == [
+        "Drive",
+        "Gap:gap_width=0.3,goal_x=2.2",
+        "Stairs",
+    ]
+    with pytest.raises(ConfigError, match="give goal_xy or goal_x, not both"):
+        make_scenario("Drive", goal_x=1.0, goal_xy=(1.0, 0.0))
+    with pytest.raises(ConfigError, match="not key=value"):
+        parse_scenario("Gap:gap_width")
+    with pytest.raises(ConfigError, match="cannot read the scenario file"):
+        parse_scenario(str(tmp_path / "missing.json"))
+    with pytest.raises(UnknownNameError, match="TrotForward"):
+        parse_scenario("Gapp:gap_width=0.3")
