@@ -67,10 +67,9 @@ def parse_names(value: str | Iterable[str], valid, kind: str) -> list[str]:
 def parse_scenarios(value: str | Iterable[str]) -> list[str]:
     """Scenario specs (a comma list, 'all', or an iterable; `wl_envs.scenarios.split_specs`), each
     validated and written in its canonical form (`canonical_spec`): the rows' ``scenario``."""
-    specs = split_specs(value) if isinstance(value, str) and value.strip() != "all" else value
-    if isinstance(specs, str):
-        specs = list(wl_envs.SCENARIOS)
-    names = [canonical_spec(s) for s in specs]
+    if isinstance(value, str):
+        value = list(wl_envs.SCENARIOS) if value.strip() == "all" else split_specs(value)
+    names = [canonical_spec(s) for s in value]
     if not names:
         raise ConfigError(f"no scenario given; valid scenarios are: {', '.join(wl_envs.SCENARIOS)} (or 'all')")
     duplicates = sorted({n for n in names if names.count(n) > 1})

@@ -94,10 +94,12 @@ def fit(
     n_val = max(1, round(val_fraction * len(episodes))) if len(episodes) > 1 and val_fraction > 0 else 0
     val_idx, train_idx = order[:n_val], order[n_val:]
 
-    def stack(idx):
+    def stack(idx) -> tuple:
         if len(idx) == 0:
             return None, None
-        return (torch.as_tensor(np.concatenate([episodes[i][k] for i in idx]), dtype=torch.float32) for k in (0, 1))
+        return tuple(
+            torch.as_tensor(np.concatenate([episodes[i][k] for i in idx]), dtype=torch.float32) for k in (0, 1)
+        )
 
     x, y = stack(train_idx)
     xv, yv = stack(val_idx)
