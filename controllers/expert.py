@@ -53,13 +53,17 @@ class ExpertPolicy(WbcPolicy):
         if hasattr(self, "mpc"):
             self.mpc.reset()
             self.predictions = []
+        self._next_update = 0
 
     def target(self, k: int, q: np.ndarray, v: np.ndarray) -> WbcTarget:
         ref = self.reference.target(k)
         t = k * self.env.control_dt
         x = FeedbackMpc.state_from_pinocchio(self.robot, q, v)
         mpc = self.mpc
-        if mpc.plan is None or k % self.update_every == 0:
+        # on the grid of every `update_every`-th tick, also when called less often than every tick
+        # (the pd teacher calls every eighth: the MPC then still updates at its rate on average)
+        if mpc.plan is None or k >= self._next_update:
+            self._next_update = (k // self.update_every + 1) * self.update_every
             if mpc.update(t, x):
                 self.predictions.append((t, mpc.plan.x.copy()))
         plan = mpc.plan

@@ -42,6 +42,9 @@ class Condition:
         wrap: ``wrap(env, rng) -> (env, params)``, the perturbation as Gymnasium wrappers (it
             may return a new env: a terrain mismatch rebuilds the MuJoCo model), and what it drew.
         references: the reference qualities the condition is defined for.
+        action_modes: the env action modes it is defined for (`Actuator` models torque-driven
+            joints, so ``actuator`` and ``hardware`` exist in the torque mode only; pd-mode
+            controllers show "—" there).
     """
 
     name: str
@@ -49,6 +52,7 @@ class Condition:
     reference_variant: str = "nominal"
     wrap: Callable | None = None
     references: tuple[str, ...] = tuple(REFERENCES)
+    action_modes: tuple[str, ...] = ("torque", "pd")
 
 
 # -- the perturbations (each returns what it drew, for the episode's row) -------------------------
@@ -104,8 +108,14 @@ CONDITIONS: dict[str, Condition] = {
             "transport delay 0-25 ms, torque lag 0-2.3 ms, strength x0.9-1.1 "
             "(on the env's DC-motor torque-speed envelope)",
             wrap=_sampled("sample_actuator"),
+            action_modes=("torque",),
         ),
-        Condition("latency", "the controller reads the state 0-5 ms late", wrap=_sampled("sample_latency")),
+        Condition(
+            "latency",
+            "the controller reads the state 0-5 ms late",
+            wrap=_sampled("sample_latency"),
+            action_modes=("torque",),
+        ),
         Condition(
             "estimation",
             "state estimate with velocity bias, colored noise, gravity tilt and odometry drift",
@@ -126,6 +136,7 @@ CONDITIONS: dict[str, Condition] = {
             "hardware",
             "terrain, friction, model, actuator, estimation and latency together (wl_envs.wrappers.hardware)",
             wrap=_sampled("hardware"),
+            action_modes=("torque",),
         ),
     )
 }

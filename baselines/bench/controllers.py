@@ -5,7 +5,10 @@ A controller is a factory ``env -> policy``; the policy offers SB3's
 ``reset()`` (`controllers.policy`), and optionally ``info() -> dict`` of counters and timings that
 land in the episode's row. A *spec* names a controller in a way every worker process can resolve:
 
-- a built-in name (`CONTROLLERS`): ``expert``, ``wbc_only``, ``learned_reference``;
+- a built-in name (`CONTROLLERS`): ``expert``, ``wbc_only``, ``learned_reference``, ``expert_pd``
+  (the expert's answers as 50 Hz pd actions, `baselines.imitation.teacher`), ``bc``, ``dagger``
+  (`baselines.imitation`) and ``ppo`` (`baselines.rl.ppo`), the last four on their shipped
+  checkpoints' scenarios;
 - ``module.path:attribute``, an importable factory (``mypkg.policies:make_policy``);
 - ``name=module.path:attribute``, the same shown as ``name`` in the tables.
 """
@@ -38,21 +41,82 @@ def _learned_reference(env):
     return LearnedReferencePolicy(env)
 
 
+def _expert_pd(env):
+    from baselines.imitation.teacher import PdTeacher
+
+    return PdTeacher(env)
+
+
+def _bc(env):
+    from baselines.imitation.bc import shipped_policy
+
+    return shipped_policy(env, "bc")
+
+
+def _dagger(env):
+    from baselines.imitation.bc import shipped_policy
+
+    return shipped_policy(env, "dagger")
+
+
+def _imitation_supports(kind: str):
+    def supports(scenario: str) -> bool:
+        from baselines.imitation.bc import shipped_scenarios
+
+        return scenario in shipped_scenarios(kind)
+
+    return supports
+
+
+def _ppo(env):
+    from baselines.rl.ppo import shipped_policy
+
+    return shipped_policy(env)
+
+
+def _ppo_supports(scenario: str) -> bool:
+    from baselines.rl.ppo import shipped_scenarios
+
+    return scenario in shipped_scenarios()
+
+
 def _learned_reference_supports(scenario: str) -> bool:
     from baselines.learned_reference import supports
 
     return supports(parse_scenario(scenario))
 
 
-CONTROLLERS: dict[str, Callable] = {"expert": _expert, "wbc_only": _wbc_only, "learned_reference": _learned_reference}
+CONTROLLERS: dict[str, Callable] = {
+    "expert": _expert,
+    "wbc_only": _wbc_only,
+    "learned_reference": _learned_reference,
+    "expert_pd": _expert_pd,
+    "bc": _bc,
+    "dagger": _dagger,
+    "ppo": _ppo,
+}
 """Built-in controllers, in the tables' order."""
 
-SUPPORTS: dict[str, Callable[[str], bool]] = {"learned_reference": _learned_reference_supports}
+SUPPORTS: dict[str, Callable[[str], bool]] = {
+    "learned_reference": _learned_reference_supports,
+    "bc": _imitation_supports("bc"),
+    "dagger": _imitation_supports("dagger"),
+    "ppo": _ppo_supports,
+}
 """Controllers that cover only some scenarios (the others are not run and show "—")."""
 
-REFERENCE_QUALITIES: dict[str, tuple[str, ...]] = {"learned_reference": ("to",)}
+ACTION_MODES: dict[str, str] = {"expert_pd": "pd", "bc": "pd", "dagger": "pd", "ppo": "pd"}
+"""Controllers that act in another action mode than the env's default ``"torque"``."""
+
+REFERENCE_QUALITIES: dict[str, tuple[str, ...]] = {
+    "learned_reference": ("to",),
+    "bc": ("to",),
+    "dagger": ("to",),
+    "ppo": ("to",),
+}
 """Controllers that run on some reference qualities only: the learned reference tracks its own
-network's plan, so it is scored against the TO reference it imitates, and nothing else."""
+network's plan, so it is scored against the TO reference it imitates, and nothing else; the
+learned policies were trained on the TO references' episodes (their observation previews them)."""
 
 BASELINE = "wbc_only"
 """The controller every other one is compared with, paired by seed (the thesis's WBC without MPC)."""
@@ -111,6 +175,11 @@ def spec_of(factory: Callable) -> str:
     if resolve(target) is not factory:
         raise ConfigError(f"{target} does not resolve back to {factory!r}")
     return target
+
+
+def action_mode(target: str) -> str:
+    """The env action mode the controller acts in (user controllers: ``"torque"``)."""
+    return ACTION_MODES.get(target, "torque")
 
 
 def supports(target: str, scenario: str, reference: str) -> bool:

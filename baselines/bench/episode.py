@@ -13,6 +13,7 @@ import numpy as np
 
 import wl_envs
 from baselines.bench.conditions import CONDITIONS, task_reference
+from baselines.bench.controllers import action_mode as controller_action_mode
 from baselines.bench.controllers import check_policy, resolve
 from controllers.policy import rollout
 from wl_envs.files import atomic_write
@@ -57,8 +58,11 @@ class Task:
         return zlib.crc32(f"{self.scenario}/{self.condition}/{self.seed}".encode())
 
 
-def make_env(task: Task, reset_noise_scale: float = RESET_NOISE):
-    """The env of `task` and the condition's drawn parameters (contact forces logged for the figures)."""
+def make_env(task: Task, reset_noise_scale: float = RESET_NOISE, action_mode: str | None = None):
+    """The env of `task` and the condition's drawn parameters (contact forces logged for the figures).
+
+    `action_mode`: the env's (``"torque"`` or ``"pd"``); default: the one the task's controller
+    acts in (`baselines.bench.controllers.action_mode`)."""
     import gymnasium as gym
 
     from wl_envs.robot.params import default_robot_params
@@ -70,6 +74,7 @@ def make_env(task: Task, reset_noise_scale: float = RESET_NOISE):
         "log_contact_forces": True,
         "reset_noise_scale": reset_noise_scale,
         "reference": task_reference(task.scenario, task.reference, condition, robot),
+        "action_mode": action_mode or controller_action_mode(task.target or task.controller),
     }
     scenario = parse_scenario(task.scenario)
     env, params = gym.make(wl_envs.env_id(task.scenario.partition(":")[0]), scenario=scenario, **kwargs), {}

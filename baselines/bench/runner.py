@@ -15,7 +15,7 @@ from tqdm import tqdm
 
 import wl_envs
 from baselines.bench.conditions import CONDITIONS, REFERENCES, task_reference
-from baselines.bench.controllers import resolve, spec_of, split_spec, supports
+from baselines.bench.controllers import action_mode, resolve, spec_of, split_spec, supports
 from baselines.bench.episode import RESET_NOISE, Task, run_task
 from baselines.bench.records import frame, scan, write_episodes
 from baselines.bench.tables import actuation_table, timing_table, tracking_table
@@ -106,6 +106,8 @@ def make_tasks(scenarios: list[str], controllers: list[tuple[str, str]], blocks:
                 if reference not in CONDITIONS[condition].references:
                     continue
                 for name, target in controllers:
+                    if action_mode(target) not in CONDITIONS[condition].action_modes:
+                        continue
                     for scenario in scenarios:
                         if not supports(target, scenario, reference):
                             continue

@@ -8,7 +8,7 @@ import pandas as pd
 
 import wl_envs
 from baselines.bench.conditions import CONDITIONS, REFERENCES
-from baselines.bench.controllers import BASELINE, CONTROLLERS
+from baselines.bench.controllers import BASELINE, CONTROLLERS, action_mode
 from baselines.bench.episode import KEY
 from baselines.bench.stats import Estimate, cell_summary, paired_differences
 
@@ -74,7 +74,12 @@ def main_view(df: pd.DataFrame) -> str:
     s, d = cell_summary(df), paired_differences(df, BASELINE)
     if s.empty:
         return "No episodes recorded.\n"
-    controllers = ordered(s["controller"], list(CONTROLLERS))
+    # the torque-mode controllers (the pd-mode learned policies have their own view, `learned_view`)
+    controllers = [c for c in ordered(s["controller"], list(CONTROLLERS)) if action_mode(c) == "torque"]
+    s = s[s["controller"].isin(controllers)]
+    d = d[d["controller"].isin(controllers)] if not d.empty else d
+    if s.empty:
+        return "No torque-mode controller's episodes recorded.\n"
     columns = [rc for rc in MAIN_VIEW if ((s["reference"] == rc[0]) & (s["condition"] == rc[1])).any()]
     if not columns:
         columns = list(dict.fromkeys(zip(s["reference"], s["condition"], strict=True)))
@@ -112,6 +117,38 @@ def main_view(df: pd.DataFrame) -> str:
         n_worse = int(d[(d["controller"] == c) & d["worse"]].shape[0])
         lines += ["", f"Over every cell of the full table: {c} better in {n_better}, worse in {n_worse}, "
                   f"of {int((d['controller'] == c).sum())} cells."]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+LEARNED_VIEW = ("expert", "expert_pd", "bc", "dagger", "ppo")
+"""The rows of the learned policies' view: the expert (400 Hz torques), its pd-mode teacher and
+the policies learned in the pd mode."""
+
+
+def learned_view(df: pd.DataFrame, reference: str = "to") -> str:
+    """Scenario x controller (`LEARNED_VIEW`) x the conditions the pd mode has, on `reference`:
+    mean error (success rate where below 100 %). Empty when no pd-mode controller ran."""
+    s = cell_summary(df)
+    if s.empty or not (s["controller"].isin(LEARNED_VIEW[1:])).any():
+        return ""
+    s = s[(s["reference"] == reference) & s["controller"].isin(LEARNED_VIEW)]
+    pd_rows = s[s["controller"].map(action_mode) == "pd"]
+    conditions = ordered(pd_rows["condition"], list(CONDITIONS))
+    lines = [
+        f"Mean Euclidean base error [m] on `{reference}` references (success rate where below 100 %): the expert "
+        "(400 Hz torques), its answers as 50 Hz pd actions (`expert_pd`, the teacher) and the policies learned in "
+        "the pd mode. The pd mode has no `actuator`, `latency` or `hardware` condition (they model torque drives "
+        "and sub-20 ms delays); training budgets in `results/imitation_training.json` and `results/ppo_training.json`.",
+        "",
+        "| scenario | controller | " + " | ".join(conditions) + " |",
+        "|---|---|" + "---|" * len(conditions),
+    ]
+    for scenario in ordered(s["scenario"], list(wl_envs.SCENARIOS)):
+        for c in [c for c in LEARNED_VIEW if c in set(s["controller"])]:
+            cells = [_short(_summary_cell(s, scenario, c, reference, k)) for k in conditions]
+            if all(x == "—" for x in cells):
+                continue
+            lines.append(f"| {scenario} | {c} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -153,10 +190,12 @@ def long_table(df: pd.DataFrame) -> str:
 
 
 def tracking_table(df: pd.DataFrame) -> str:
-    """``tracking_table.md``: the main view, then the long table."""
+    """``tracking_table.md``: the main view, the learned policies' view, then the long table."""
+    learned = learned_view(df)
     return (
         "# Tracking table\n\n## Main view\n\n"
         + main_view(df)
+        + ("\n## Learned policies (pd mode, 50 Hz)\n\n" + learned if learned else "")
         + "\n"
         + long_table(df).replace("# Tracking performance", "## Full table: tracking performance", 1)
     )

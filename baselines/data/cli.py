@@ -32,7 +32,7 @@ def _record(args) -> int:
     try:
         dataset = record_dataset(
             args.dataset_id, args.scenarios, args.conditions, args.seeds, args.controller, args.reference,
-            args.reset_noise, args.description, progress,
+            args.reset_noise, args.description, progress, args.first_seed, args.action_noise,
         )  # fmt: skip
     except WlEnvsError as e:
         print(f"wl-data: {e}", file=sys.stderr)
@@ -84,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--seeds", type=int, default=2, help="benchmark seeds 0..N-1 of each pair (default 2)")
     rec.add_argument("--controller", default="expert", choices=list(CONTROLLERS), help="the demonstrator")
     rec.add_argument("--reference", default="to", choices=list(REFERENCES), help="reference quality tracked")
+    rec.add_argument("--first-seed", type=int, default=0, help="first benchmark seed (the table scores 0, 1, ...)")
+    rec.add_argument("--action-noise", type=float, default=0.0,
+                     help="std of exploration noise on the applied actions (labels kept in infos['expert_action'])")
     rec.add_argument("--reset-noise", type=float, default=RESET_NOISE, help="reset_noise_scale (m, rad)")
     rec.add_argument("--description", default="", help="the dataset's description")
     rec.add_argument("--quiet", action="store_true", help="no progress bar")

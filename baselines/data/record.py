@@ -20,7 +20,15 @@ mpc_state_next      (12,)   the MPC's predicted state at its next knot (base pos
 mpc_force           (12,)   its planned contact forces over the current interval [N] (LF, RF,
                             LH, RH, x y z each); NaN before the first update
 mpc_contact         (4,)    its contact flags over the current interval
+expert_action       (16,)   the controller's own action (the label); the recorded ``actions``
+                            are what the env applied: the same, unless the recording added
+                            exploration noise (``action_noise``); NaN at the reset
 ==================  ======  ==================================================================
+
+With ``action_noise`` sigma > 0 the applied action is the controller's plus Gaussian noise of
+standard deviation sigma (clipped to [-1, 1]; drawn from a generator seeded by the episode's
+seed): the demonstrator is pushed off its own path and its labels show how it comes back (DART,
+Laskey et al. 2017), the data that behaviour cloning needs to learn corrections.
 """
 
 from __future__ import annotations
@@ -40,12 +48,12 @@ from baselines.bench.runner import parse_names, parse_scenarios
 from wl_envs.errors import ConfigError
 
 INFO_KEYS = ("tracking_error", "scenario", "condition", "seed", "mpc_updates", "mpc_state_next", "mpc_force",
-             "mpc_contact")  # fmt: skip
+             "mpc_contact", "expert_action")  # fmt: skip
 """The per-step ``infos`` of a recorded dataset (see the module docstring)."""
 
 
-def _step_info(info: dict, policy, scenario: int, condition: int, seed: int) -> dict:
-    """`INFO_KEYS` of one step (or of the reset) as fixed-shape arrays."""
+def _step_info(info: dict, policy, scenario: int, condition: int, seed: int, label=None) -> dict:
+    """`INFO_KEYS` of one step (or of the reset, with no `label`) as fixed-shape arrays."""
     mpc = getattr(policy, "mpc", None)
     plan = mpc.plan if mpc is not None else None
     return {
@@ -57,6 +65,7 @@ def _step_info(info: dict, policy, scenario: int, condition: int, seed: int) -> 
         "mpc_state_next": np.asarray(plan.x[1], float) if plan is not None else np.full(12, np.nan),
         "mpc_force": np.asarray(plan.u[0], float) if plan is not None else np.full(12, np.nan),
         "mpc_contact": np.asarray(plan.contact[0], bool) if plan is not None else np.zeros(4, bool),
+        "expert_action": np.full(16, np.nan, np.float32) if label is None else label,
     }
 
 
@@ -66,9 +75,10 @@ def _column(values: list):
     return np.stack(values) if np.ndim(values[0]) else [v.item() for v in values]
 
 
-def record_episode(task: Task, episode_id: int, scenario: int, condition: int, reset_noise_scale: float = RESET_NOISE):
+def record_episode(task: Task, episode_id: int, scenario: int, condition: int, reset_noise_scale: float = RESET_NOISE,
+                   action_noise: float = 0.0):  # fmt: skip
     """One task's episode as a Minari `EpisodeBuffer` (observations and infos: steps + 1 rows,
-    the reset's first)."""
+    the reset's first); `action_noise`: see the module docstring."""
     from minari.data_collector import EpisodeBuffer
 
     env, _ = make_env(task, reset_noise_scale)
@@ -77,17 +87,20 @@ def record_episode(task: Task, episode_id: int, scenario: int, condition: int, r
     policy.reset()
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     infos = [_step_info(info, policy, scenario, condition, task.seed)]
-    done = False
+    done, rng = False, np.random.default_rng(task.env_seed)
     while not done:
         action, _ = policy.predict(obs, deterministic=True)
-        applied = np.clip(np.asarray(action, np.float32), -1.0, 1.0)  # what the env applies
+        label = np.clip(np.asarray(action, np.float32), -1.0, 1.0)  # what the env would apply
+        applied = label
+        if action_noise > 0:
+            applied = np.clip(label + action_noise * rng.standard_normal(16), -1.0, 1.0).astype(np.float32)
         obs, reward, terminated, truncated, info = env.step(applied)
         observations.append(obs)
         actions.append(applied)
         rewards.append(float(reward))
         terminations.append(bool(terminated))
         truncations.append(bool(truncated))
-        infos.append(_step_info(info, policy, scenario, condition, task.seed))
+        infos.append(_step_info(info, policy, scenario, condition, task.seed, label))
         done = terminated or truncated
     env.close()
     return EpisodeBuffer(
@@ -112,6 +125,8 @@ def record_dataset(
     reset_noise_scale: float = RESET_NOISE,
     description: str = "",
     progress=None,
+    first_seed: int = 0,
+    action_noise: float = 0.0,
 ):
     """Record `controller` on every (scenario, condition, seed) and return the Minari dataset.
 
@@ -119,12 +134,15 @@ def record_dataset(
         dataset_id: Minari's ``(namespace/)name-v(version)``, e.g. ``"wl_envs/expert-v0"``; it
             must not exist yet (`minari.delete_dataset` removes one).
         scenarios, conditions: comma lists or lists (specs as in ``wl-bench``).
-        seeds: the benchmark seeds 0 .. seeds - 1 of each pair.
+        seeds: how many benchmark seeds of each pair: `first_seed` .. `first_seed` + seeds - 1
+            (the table scores seeds 0, 1, ...: training data starts elsewhere, e.g. 1000).
         controller: a built-in controller of the benchmark (`baselines.bench.controllers`).
         reference: the reference quality tracked (`baselines.bench.conditions.REFERENCES`).
         reset_noise_scale: as ``wl-bench``'s ``--reset-noise``.
         description: the dataset's description (default: what was recorded).
         progress: called with (episode index, number of episodes) after each episode.
+        action_noise: standard deviation of the exploration noise added to the applied actions
+            (in action units; the labels stay in ``infos["expert_action"]``).
 
     The recording itself -- scenarios, conditions, seeds, controller and its cost (``wall_s``,
     ``steps``, ``steps_per_s``) -- is in the dataset's metadata (`recording_summary`).
@@ -139,6 +157,10 @@ def record_dataset(
         raise ConfigError(f"unknown reference {reference!r}; valid: {', '.join(REFERENCES)}")
     if not (isinstance(seeds, int) and seeds >= 1):
         raise ConfigError(f"seeds must be an integer >= 1, got {seeds!r}")
+    if not (isinstance(first_seed, int) and first_seed >= 0):
+        raise ConfigError(f"first_seed must be an integer >= 0, got {first_seed!r}")
+    if not (np.isfinite(action_noise) and 0.0 <= action_noise <= 1.0):
+        raise ConfigError(f"action_noise must be in [0, 1] (action units), got {action_noise!r}")
     if dataset_id in minari.list_local_datasets():
         raise ConfigError(f"dataset {dataset_id!r} exists; delete it first (minari.delete_dataset) or pick another id")
     for c in condition_list:
@@ -148,11 +170,11 @@ def record_dataset(
         (i, j, Task(s, controller, reference, c, seed))
         for i, s in enumerate(scenario_list)
         for j, c in enumerate(condition_list)
-        for seed in range(seeds)
+        for seed in range(first_seed, first_seed + seeds)
     ]
     buffers, t0 = [], time.perf_counter()
     for n, (i, j, task) in enumerate(tasks):
-        buffers.append(record_episode(task, n, i, j, reset_noise_scale))
+        buffers.append(record_episode(task, n, i, j, reset_noise_scale, action_noise))
         if progress is not None:
             progress(n + 1, len(tasks))
     wall = time.perf_counter() - t0
@@ -177,6 +199,8 @@ def record_dataset(
         "scenarios": scenario_list,
         "conditions": condition_list,
         "seeds": seeds,
+        "first_seed": first_seed,
+        "action_noise": action_noise,
         "controller": controller,
         "reference": reference,
         "reset_noise_scale": reset_noise_scale,
@@ -191,6 +215,7 @@ def record_dataset(
 
 def recording_summary(dataset) -> dict:
     """What `record_dataset` stored of its recording (``dataset.storage.metadata["recording"]``):
-    scenarios, conditions, seeds, controller, reference, `INFO_KEYS`, wall time, steps, steps/s."""
+    scenarios, conditions, seeds (and the first), action noise, controller, reference,
+    `INFO_KEYS`, wall time, steps, steps/s."""
     text = dataset.storage.metadata.get("recording")
     return json.loads(text) if text else {}

@@ -55,9 +55,14 @@ class TrainResult:
 
 
 def episodes_of(dataset) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(observations (T, 60), actions (T, 16)) per episode of a Minari dataset: each action with
-    the observation it answered."""
-    return [(ep.observations[:-1], ep.actions) for ep in dataset.iterate_episodes()]
+    """(observations (T, 60), labels (T, 16)) per episode of a Minari dataset: the demonstrator's
+    own action (``infos["expert_action"]``, which differs from the applied ``actions`` when the
+    recording added exploration noise; `baselines.data.record`) with the observation it answered."""
+    out = []
+    for ep in dataset.iterate_episodes():
+        labels = ep.infos.get("expert_action") if isinstance(ep.infos, dict) else None
+        out.append((ep.observations[:-1], ep.actions if labels is None else np.asarray(labels)[1:]))
+    return out
 
 
 def fit(
@@ -167,7 +172,11 @@ class BCPolicy:
     """A fitted `BCNet` behind the benchmark's controller contract:
     ``predict(obs, state, episode_start, deterministic) -> (action, state)``, ``reset()``."""
 
-    def __init__(self, env, net: BCNet):
+    def __init__(self, env, net: BCNet, action_mode: str | None = None):
+        """`action_mode`: the env action mode the network was trained in; checked when given."""
+        mode = getattr(env.unwrapped, "action_mode", None)
+        if action_mode is not None and mode != action_mode:
+            raise ConfigError(f"this network acts in the {action_mode!r} action mode; the env is in {mode!r}")
         space = env.action_space
         if net.mlp[-1].out_features != space.shape[0] or net.mlp[0].in_features != env.observation_space.shape[0]:
             raise ConfigError(
@@ -189,3 +198,25 @@ class BCPolicy:
 
     def info(self) -> dict:
         return {}
+
+
+CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
+"""Shipped networks, ``<kind>/<scenario>.pt`` (kind ``bc`` or ``dagger``), written by
+``benchmarks/imitation_training.py --ship``."""
+
+
+def shipped_scenarios(kind: str) -> list[str]:
+    """The scenarios a shipped `kind` checkpoint covers."""
+    return sorted(p.stem for p in (CHECKPOINTS / kind).glob("*.pt"))
+
+
+def shipped_policy(env, kind: str) -> BCPolicy:
+    """The shipped `kind` network of the env's scenario behind the controller contract (the
+    benchmark's ``bc`` and ``dagger`` controllers); the env must be in its ``pd`` action mode."""
+    from wl_envs.errors import UnknownNameError
+
+    name = env.unwrapped.scenario.name
+    if name not in shipped_scenarios(kind):
+        raise UnknownNameError(f"{kind} checkpoint scenario", name, shipped_scenarios(kind))
+    net, meta = load(CHECKPOINTS / kind / f"{name}.pt")
+    return BCPolicy(env, net, action_mode=meta.get("action_mode", "pd"))

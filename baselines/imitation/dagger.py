@@ -34,7 +34,7 @@ class Round:
     wall_s: float = 0.0
 
 
-def labelled_episode(task: Task, net: BCNet, beta: float, rng: np.random.Generator, expert: str = "expert",
+def labelled_episode(task: Task, net: BCNet, beta: float, rng: np.random.Generator, expert: str = "expert_pd",
                      reset_noise_scale: float = RESET_NOISE) -> tuple[np.ndarray, np.ndarray, dict]:  # fmt: skip
     """One episode driven by the mix; returns (observations, the expert's labels, stats)."""
     env, _ = make_env(task, reset_noise_scale)
@@ -69,6 +69,7 @@ def dagger(
     epochs: int = 20,
     seed: int = 0,
     progress=None,
+    expert: str = "expert_pd",
     **fit_kwargs,
 ) -> tuple[BCNet, list[Round], list[tuple[np.ndarray, np.ndarray]]]:
     """Rounds of DAgger from a fitted `net` and its training `episodes`.
@@ -79,6 +80,10 @@ def dagger(
         tasks: the benchmark tasks each round runs (their seeds give the initial states).
         betas: the expert's share of the executed actions, per round.
         epochs: refit epochs per round.
+        expert: the labeller, a built-in controller of the benchmark: ``expert_pd`` (the expert's
+            answers as pd actions, `baselines.imitation.teacher`) for a learner in the pd mode,
+            ``expert`` for one in the torque mode. The tasks' envs are built in the mode of
+            their controller (`baselines.bench.controllers.action_mode`).
 
     Returns (the final learner, each round's `Round`, the aggregate dataset).
     """
@@ -88,7 +93,7 @@ def dagger(
         t0 = time.perf_counter()
         new, stats = [], []
         for task in tasks:
-            obs, labels, st = labelled_episode(task, net, beta, rng)
+            obs, labels, st = labelled_episode(task, net, beta, rng, expert)
             new.append((obs, labels))
             stats.append(st)
         episodes = episodes + new

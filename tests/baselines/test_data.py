@@ -41,6 +41,7 @@ def test_a_recorded_dataset_round_trips_with_its_shapes_and_the_experts_actions(
         weight = ep.infos["mpc_force"][100].reshape(4, 3)[:, 2].sum()
         assert weight == pytest.approx(48.8 * 9.81, rel=0.1)
         assert ep.infos["tracking_error"][-1] < 0.02
+        np.testing.assert_array_equal(ep.infos["expert_action"][1:], ep.actions)  # recorded without noise
     assert (nominal.infos["condition"] == 0).all() and (pushed.infos["condition"] == 1).all()
     during = slice(320, 800)  # 150 N for 0.1 s at 0.8-1.4 s (400 Hz steps 320-560), and the recovery
     assert pushed.infos["tracking_error"][during].max() > 2 * nominal.infos["tracking_error"][during].max()

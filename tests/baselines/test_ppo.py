@@ -30,7 +30,11 @@ def test_a_short_ppo_run_trains_without_nan_and_its_policy_acts(tmp_path):
     obs, _ = env.reset(seed=0)
     action, _ = policy.predict(obs)
     assert action.shape == (16,) and np.isfinite(action).all()
-    np.testing.assert_array_equal(action, model.predict(obs, deterministic=True)[0].astype(np.float32))
+    # the policy standardizes the observation as training did (SB3's VecNormalize statistics)
+    norm = policy.normalization
+    assert run["normalization"].exists() and norm.obs_rms.count > 2048
+    scaled = np.clip((obs - norm.obs_rms.mean) / np.sqrt(norm.obs_rms.var + norm.epsilon), -10.0, 10.0)
+    np.testing.assert_allclose(action, model.predict(scaled.astype(np.float32), deterministic=True)[0], atol=1e-6)
     with pytest.raises(ConfigError, match="'pd' action mode"):
         PpoPolicy(gym.make("wl_envs/Drive-v0"), model)
     with pytest.raises(ValueError, match="non-finite"):
