@@ -22,11 +22,13 @@ The expert is built for a torque-mode twin of the env (same scenario, robot, ref
 terrain) and is fed the pd env's observations, once every 20 ms: it runs its MPC and WBC on
 each, as it would at 400 Hz on every eighth tick.
 
-Measured (nominal, seeds 0 and 1, mean base error; the expert in torque mode in brackets):
-measured anchor: Drive 2.0 mm (2.1), TrotForward 4.6 (6.8), TrotCurve 4.5 (5.7), PaceForward 14 (17),
-OverlapWalkCurve 4.5 (4.7); the reference anchor: Drive 6.7-8.7, TrotForward 5.3, PaceForward 4.6.
-The Gap and the Stairs fail with both (the Gap's jump and the stair's step take torque bursts
-that one target held for 20 ms does not give): the pd mode's limit, not the learner's.
+Measured (nominal, seeds 0 and 1, mean base error [mm]; the expert in torque mode on the table's
+10 seeds in brackets): measured anchor: Drive 2.0-2.1 (2.1), TrotForward 4.7-5.1 (6.8), TrotCurve
+4.5 (5.7), PaceForward 15.4-15.5 (16.5), OverlapWalkCurve 4.2-4.3 (4.7), Gap 22.4-22.7 (17.3),
+Stairs 6.9-8.8 (8.1); reference anchor: 7.3-9.4, 5.2-5.7, 5.5-6.1, 6.1-6.6, 8.9-11.7, and on the
+Gap (falls) and the Stairs (96-165 mm) it fails: better on the pace only. Before two fixes -- `wheel_lead`
+(it was one control period) and the MPC's 20 Hz kept under 50 Hz calls (`ExpertPolicy` updates
+on its grid; an every-20th-call rule gave 10 Hz) -- the Gap ended 0.41 m off its reference.
 """
 
 from __future__ import annotations
@@ -79,7 +81,7 @@ class PdTeacher:
         self.wheel = np.isin(np.arange(16), WHEEL_JOINT_SLOTS)
         self.offset, self.scale = base._ctrl_offset, base._ctrl_scale
         self.v_joint = self.expert.wbc.v_joint
-        self._last = np.zeros(16)
+        self._last = self.offset.copy()  # the nominal posture, at rest
 
     @property
     def mpc(self):
@@ -88,10 +90,11 @@ class PdTeacher:
 
     def reset(self) -> None:
         self.expert.reset()
+        self._last = self.offset.copy()
 
     def command(self, obs) -> np.ndarray:
         """The joint targets [rad] (legs) and wheel speeds [rad/s] answering `obs` (16,)."""
-        _, qpos, qvel = self.env.decode_observation(np.asarray(obs))
+        k, qpos, qvel = self.env.decode_observation(np.asarray(obs))
         self.expert.predict(obs)
         out = self.expert.last_output
         if out.qdd is None:  # a failed WBC tick: the expert holds its last torques; hold the last command
@@ -102,7 +105,7 @@ class PdTeacher:
         h, g = self.anchor_s, self.gains
         if self.anchor == "reference":
             ref = self.expert.reference
-            j = min(round((self.env.data.time + h) / ref.dt), len(ref.joint_pos) - 1)
+            j = min(round((k * self.env.control_dt + h) / ref.dt), len(ref.joint_pos) - 1)
             leg = ref.joint_pos[j] + (out.tau + g.kd * ref.joint_vel[j]) / g.kp
         else:
             leg = q + dq * h + 0.5 * qdd * h * h + (out.tau + g.kd * (dq + qdd * h)) / g.kp
