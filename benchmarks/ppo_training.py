@@ -8,7 +8,7 @@ skipped, so a rerun resumes). Then:
 - ``results/ppo_training.json``: per run the budget (steps, wall time, steps/s), the final mean
   return (last 10 % of episodes) and the deterministic policy's return on the benchmark's start
   (seed 0);
-- ``results/figures/ppo_learning_curves.png``: mean episode return over seeds against
+- ``results/learning/ppo_learning_curves.png``: mean episode return over seeds against
   environment steps, with a 95 % bootstrap interval over seeds (rliable's practice: the interval
   is over independent training runs, not over episodes of one run);
 - ``--ship``: the seed with the best final return of each scenario copied to
@@ -117,7 +117,8 @@ def main(argv=None) -> int:
 
     out = Path(args.out)
     atomic_write(out / "ppo_training.json", json.dumps({"runs": rows}, indent=1, default=float) + "\n")
-    plot(scenarios, rows, runs, out / "figures" / "ppo_learning_curves.png")
+    # not under figures/, which wl-bench --publish replaces
+    plot(scenarios, rows, runs, out / "learning" / "ppo_learning_curves.png", args.position_scale)
     if args.ship:
         for scenario in scenarios:
             best = max((r for r in rows if r["scenario"] == scenario), key=lambda r: r["final_return"])
@@ -130,7 +131,7 @@ def main(argv=None) -> int:
     return 0
 
 
-def plot(scenarios, rows, runs: Path, path: Path) -> None:
+def plot(scenarios, rows, runs: Path, path: Path, position_scale: float) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -149,7 +150,8 @@ def plot(scenarios, rows, runs: Path, path: Path) -> None:
             ci = bootstrap((curves[:, ok],), np.mean, axis=0, confidence_level=0.95, n_resamples=2000,
                            random_state=0, method="percentile").confidence_interval  # fmt: skip
             ax.fill_between(grid[ok], ci.low, ci.high, alpha=0.3, label="95 % bootstrap CI over seeds")
-        ax.set(title=scenario, xlabel="environment steps (50 Hz)", ylabel="episode return (20-episode mean)")
+        ylabel = f"episode return (20-episode mean; position scale {position_scale} m)"
+        ax.set(title=scenario, xlabel="environment steps (50 Hz)", ylabel=ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()

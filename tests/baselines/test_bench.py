@@ -77,6 +77,25 @@ def test_task_seed_derives_from_the_key_not_the_controller():
     assert a.env_seed == b.env_seed != Task("Gap", "expert", "to", "noise", 4).env_seed
 
 
+def test_pd_mode_controllers_run_in_their_mode_and_skip_the_torque_only_conditions():
+    from baselines.bench.controllers import action_mode
+    from baselines.bench.episode import make_env
+    from baselines.bench.runner import PRESETS, make_tasks, parse_controllers
+
+    controllers = parse_controllers(["expert", "expert_pd", "bc", "ppo"])
+    tasks = make_tasks(["Drive", "Gap"], controllers, PRESETS["full"])
+    by = {n: {(t.scenario, t.reference, t.condition) for t in tasks if t.controller == n} for n, _ in controllers}
+    torque_only = {"actuator", "latency", "hardware"}
+    assert torque_only <= {c for _, _, c in by["expert"]}
+    for name in ("expert_pd", "bc", "ppo"):
+        assert action_mode(name) == "pd" and not torque_only & {c for _, _, c in by[name]}
+    assert {r for _, r, _ in by["expert_pd"]} == {"to", "relaxed", "kinematic"}
+    assert {r for _, r, _ in by["bc"]} == {"to"} and {s for s, _, _ in by["ppo"]} == {"Drive"}  # its checkpoints
+    assert len({c for _, _, c in by["bc"]}) == 9
+    env, _ = make_env(Task("Drive", "bc", "to", "push", 0, "bc"))
+    assert env.unwrapped.action_mode == "pd" and env.unwrapped.control_dt == 0.02
+
+
 def test_killed_run_resumes_to_the_same_table(tmp_path):
     args = ["--scenarios", "Drive,TrotForward", "--controllers", "wbc_only", "--references", "to",
             "--conditions", "nominal,noise", "--seeds", "2", "--workers", "1", "--no-figures"]  # fmt: skip
@@ -348,7 +367,12 @@ def test_a_bare_run_never_writes_into_results(monkeypatch, tmp_path):
 
 @pytest.mark.parametrize(
     "task",
-    [Task("TrotForward", "expert", "to", "nominal", 0), Task("Drive", "wbc_only", "to", "hardware", 1)],
+    [
+        Task("TrotForward", "expert", "to", "nominal", 0),
+        Task("Drive", "wbc_only", "to", "hardware", 1),
+        Task("Gap", "expert_pd", "to", "nominal", 3),
+        Task("PaceForward", "dagger", "to", "push", 2),
+    ],
     ids=lambda t: t.key,
 )
 def test_the_committed_table_reproduces(task):
