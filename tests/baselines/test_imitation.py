@@ -19,6 +19,7 @@ from baselines.imitation.dagger import dagger
 from baselines.imitation.teacher import PdTeacher
 from controllers.policy import rollout
 from wl_envs.errors import ConfigError, UnknownNameError
+from wl_envs.robot.indices import WHEEL_JOINT_SLOTS
 from wl_envs.scene import PdGains
 
 
@@ -32,7 +33,7 @@ def test_the_pd_teacher_delivers_the_experts_torques_and_tracks():
     # at h = 0 the leg drives' PD law at the measured state gives exactly the expert's torques
     _, qpos, qvel = env.unwrapped.decode_observation(obs)
     idx, g = env.unwrapped.index, PdGains()
-    legs = ~np.isin(np.arange(16), [3, 7, 11, 15])
+    legs = ~np.isin(np.arange(16), WHEEL_JOINT_SLOTS)
     pd_torque = g.kp * (command - qpos[idx.qpos_joint]) - g.kd * qvel[idx.qvel_joint]
     np.testing.assert_allclose(pd_torque[legs], teacher.expert.last_output.tau[legs], atol=1e-3)
     # and the teacher, at 50 Hz, tracks Drive about as the expert does at 400 Hz (2.1 mm)
