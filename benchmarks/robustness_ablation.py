@@ -9,7 +9,9 @@ Mechanisms (`controllers.wbc.WbcConfig`):
 - ``contact``: the contact estimate (`controllers.contact_estimate`) against the planned terrain
   trusted (``ground_offset_max_m=0``);
 - ``delay``: delay compensation of 12.5 ms (the middle of the benchmark's 0–25 ms actuator
-  delay) against none (the default).
+  delay) against none (the default);
+- ``mpc_torque`` (the expert only): the MPC's joint-torque limits
+  (`controllers.mpc.MpcConfig.torque_limits`) off (the default) against on.
 
 Each on the conditions it is for; the friction estimate and the delay compensation also on
 ``nominal`` (what the margin and a delay assumed where there is none cost; the contact
@@ -40,18 +42,27 @@ from wl_envs.files import atomic_write
 from wl_envs.scenarios import SCENARIOS
 
 MECHANISMS = {
-    # name: (conditions, {setting: WbcConfig overrides}); the first setting is today's default
-    "friction": (("low_friction", "nominal"), {"on": {}, "off": {"friction_adaptation": False}}),
-    "contact": (("hardware",), {"on": {}, "off": {"ground_offset_max_m": 0.0}}),
-    "delay": (("actuator", "hardware", "nominal"), {"off": {}, "12.5 ms": {"delay_compensation_s": 0.0125}}),
+    # name: (conditions, {setting: {"wbc": WbcConfig overrides, "mpc": MpcConfig overrides}}[, controllers]);
+    # the first setting is today's default; the controllers default to CONTROLLERS
+    "friction": (("low_friction", "nominal"), {"on": {}, "off": {"wbc": {"friction_adaptation": False}}}),
+    "contact": (("hardware",), {"on": {}, "off": {"wbc": {"ground_offset_max_m": 0.0}}}),
+    "delay": (("actuator", "hardware", "nominal"), {"off": {}, "12.5 ms": {"wbc": {"delay_compensation_s": 0.0125}}}),
+    "mpc_torque": (("actuator", "hardware", "nominal"), {"off": {}, "on": {"mpc": {"torque_limits": True}}}, ("expert",)),
 }
 CONTROLLERS = ("expert", "wbc_only")
+
+
+def controllers_of(mechanism: str) -> tuple[str, ...]:
+    """The controllers a mechanism is measured on (the MPC's settings exist for the expert only)."""
+    entry = MECHANISMS[mechanism]
+    return entry[2] if len(entry) > 2 else CONTROLLERS
 
 
 def run_one(job: tuple, runs: str) -> dict:
     """One episode: (mechanism, setting, task) -> its row (written under `runs`)."""
     from baselines.wbc_only import WbcOnlyPolicy
     from controllers.expert import ExpertPolicy
+    from controllers.mpc import MpcConfig
     from controllers.policy import rollout
     from controllers.wbc import WbcConfig
 
@@ -60,8 +71,11 @@ def run_one(job: tuple, runs: str) -> dict:
     if path.exists():
         return json.loads(path.read_text())
     env, _ = make_env(task)
-    cls = {"expert": ExpertPolicy, "wbc_only": WbcOnlyPolicy}[task.controller]
-    policy = cls(env, wbc_config=WbcConfig(**MECHANISMS[mechanism][1][setting]))
+    overrides = MECHANISMS[mechanism][1][setting]
+    kwargs = {"wbc_config": WbcConfig(**overrides.get("wbc", {}))}
+    if task.controller == "expert":
+        kwargs["mpc_config"] = MpcConfig(**overrides.get("mpc", {}))
+    policy = {"expert": ExpertPolicy, "wbc_only": WbcOnlyPolicy}[task.controller](env, **kwargs)
     _, _, info = rollout(env, policy, seed=task.env_seed)
     extra = policy.info()
     row = {
@@ -73,6 +87,7 @@ def run_one(job: tuple, runs: str) -> dict:
         "tracking_error_m": float(env.unwrapped.tracking_errors().position_m),
         "friction_used": float(extra.get("friction_used", float("nan"))),
         "friction_slips": int(extra.get("friction_slips", 0)),
+        "mpc_failures": int(extra.get("mpc_failures", 0)),
     }
     env.close()
     atomic_write(path, json.dumps(row))
@@ -123,7 +138,7 @@ def summarize(df: pd.DataFrame) -> tuple[list[dict], str]:
         "",
         "Success (first setting / second), and the error of the second setting minus the first [mm] "
         "where both succeed: mean [95 % bootstrap CI] (`benchmarks/robustness_ablation.py`). "
-        + "; ".join(f"{m}: {' vs '.join(s)}" for m, (_, s) in MECHANISMS.items())
+        + "; ".join(f"{m}: {' vs '.join(entry[1])}" for m, entry in MECHANISMS.items())
         + ".",
         "",
         "| mechanism | condition | controller | n | success | error difference [mm] |",
@@ -156,7 +171,7 @@ def main(argv=None) -> None:
         for m in mechanisms
         for cond in MECHANISMS[m][0]
         for setting in MECHANISMS[m][1]
-        for ctrl in CONTROLLERS
+        for ctrl in controllers_of(m)
         for scen in scenarios
         for seed in range(args.seeds)
     ]
