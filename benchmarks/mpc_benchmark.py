@@ -1,8 +1,9 @@
 """The feedback MPC's cost and the expert's closed loop, on one core.
 
 For TrotForward and Gap, the expert (TO -> IK -> MPC -> WBC in MuJoCo) runs with several MPC
-settings: knot counts N = 10 / 20 / 25 over the 1 s horizon at 20 Hz, N = 20 at 100 Hz, and the
-optional torque limits. Each row: MPC solve time (median, p99; the whole update: model
+settings: knot counts N = 10 / 20 / 25 over the 1 s horizon at 20 Hz, N = 20 at 100 Hz, the
+optional torque limits, and the wheel-aware model (contact points as states,
+`MpcConfig.model`). Each row: MPC solve time (median, p99; the whole update: model
 linearization, QP update, OSQP, gains), OSQP iterations, QP size, tracking error (the shared
 metric), and the whole pipeline's real-time factor. Also draws the MPC's predicted base motion
 against the reference and the measured motion on the Gap (thesis Fig. 3.3).
@@ -38,6 +39,7 @@ SETTINGS = {
     "N=25, 20 Hz": {"knot_dt": 0.04},
     "N=20, 100 Hz": {"update_rate_hz": 100.0},
     "N=20, 20 Hz, torque limits": {"torque_limits": True},
+    "N=20, 20 Hz, wheel-aware": {"model": "wheels"},
 }
 
 

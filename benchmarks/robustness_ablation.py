@@ -47,7 +47,11 @@ MECHANISMS = {
     "friction": (("low_friction", "nominal"), {"on": {}, "off": {"wbc": {"friction_adaptation": False}}}),
     "contact": (("hardware",), {"on": {}, "off": {"wbc": {"ground_offset_max_m": 0.0}}}),
     "delay": (("actuator", "hardware", "nominal"), {"off": {}, "12.5 ms": {"wbc": {"delay_compensation_s": 0.0125}}}),
-    "mpc_torque": (("actuator", "hardware", "nominal"), {"off": {}, "on": {"mpc": {"torque_limits": True}}}, ("expert",)),
+    "mpc_torque": (
+        ("actuator", "hardware", "nominal"),
+        {"off": {}, "on": {"mpc": {"torque_limits": True}}},
+        ("expert",),
+    ),
 }
 CONTROLLERS = ("expert", "wbc_only")
 

@@ -7,6 +7,12 @@ its horizon from the measured state; at every 400 Hz tick the WBC tracks the MPC
 state x*(t) and the force policy ``u*(t) + K(t)(x - x*(t))`` evaluated at the measured state,
 with the swing wheels, posture and wheel spin from the reference's IK. Until the first MPC
 solution exists, or if the MPC never succeeded, the WBC tracks the reference directly.
+
+With the wheel-aware MPC (``MpcConfig(model="wheels")``) the MPC's state also holds the wheels'
+measured contact points (forward kinematics at the measured posture, on the reference's terrain
+normals), the base's angular-acceleration target takes its lever arms from them, and the wheel-spin
+targets of the stance wheels follow the MPC's rolling speeds (with their feedback) instead of
+the IK's.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from controllers.mpc import FeedbackMpc, MpcConfig
 from controllers.policy import WbcPolicy
 from controllers.wbc import WbcConfig, WbcTarget
 from wl_envs.robot.control_model import ControlModel
+from wl_envs.robot.indices import WHEEL_JOINT_SLOTS
 from wl_envs.rotations import euler_to_matrix
 from wl_envs.trajectory import Trajectory
 
@@ -60,6 +67,10 @@ class ExpertPolicy(WbcPolicy):
         t = k * self.env.control_dt
         x = FeedbackMpc.state_from_pinocchio(self.robot, q, v)
         mpc = self.mpc
+        i = self.reference.index(t)
+        if mpc.wheels:  # the wheel-aware MPC starts from where the wheels are
+            measured_points = self.robot.wheel_centres(q) - mpc.wheel_radius * self.reference.normal[i]
+            x = np.concatenate([x, measured_points.reshape(-1)])
         # on the grid of every `update_every`-th tick, also when called less often than every tick
         # (the pd teacher calls every eighth: the MPC then still updates at its rate on average)
         if mpc.plan is None or k >= self._next_update:
@@ -74,8 +85,21 @@ class ExpertPolicy(WbcPolicy):
         force[~np.asarray(ref.contact, bool)] = 0.0
         R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
         com = q[0:3] + R @ mpc.com_B
-        i = self.reference.index(t)
-        points = self.reference.wheel_centre[i] - mpc.wheel_radius * self.reference.normal[i]
+        joint_vel = ref.joint_vel
+        if mpc.wheels:
+            points = measured_points
+            # the planned rolling speeds (with their feedback) as wheel-spin targets: a wheel
+            # spinning at w about its axis (+y of its leg) rolls forward at w r
+            ref_rate = np.sum(
+                self.reference.wheel_centre_vel[i]
+                * mpc.rolling_directions(self.reference.base_R[i], self.reference.normal[i]),
+                axis=-1,
+            )
+            change = (plan.rolling(t, x) - ref_rate) / mpc.wheel_radius
+            joint_vel = ref.joint_vel.copy()
+            joint_vel[WHEEL_JOINT_SLOTS] += np.where(np.asarray(ref.contact, bool), change, 0.0)
+        else:
+            points = self.reference.wheel_centre[i] - mpc.wheel_radius * self.reference.normal[i]
         moment = np.cross(points - com, force).sum(axis=0)  # one call: np.cross costs ~50 us each
         I_W = R @ mpc.inertia_B @ R.T
         return WbcTarget(
@@ -91,7 +115,7 @@ class ExpertPolicy(WbcPolicy):
             wheel_force=force,
             contact=ref.contact,
             joint_pos=ref.joint_pos,
-            joint_vel=ref.joint_vel,
+            joint_vel=joint_vel,
             joint_acc=ref.joint_acc,
         )
 

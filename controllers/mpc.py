@@ -5,10 +5,10 @@ robot, re-solved at 20 Hz (configurable), evaluated as the policy
 
 by the whole-body controller at 400 Hz between updates.
 
-**Model**: the single rigid body, the cheapest to linearize and solve of the models that
-recover the same disturbances (one with the wheel positions as states, or a kinodynamic one,
-costs two to four times as much per update): the mass is concentrated in the base, and the
-legs' motion is the TO's and the WBC's business. State ``x = [p, Theta, v, omega]`` (12): base
+**Model** (`MpcConfig.model`): ``"srb"`` (the default), the single rigid body, the cheapest to
+linearize and solve; or ``"wheels"``, the same body with the wheels' contact points as states
+(below). The mass is concentrated in the base, and the legs' motion is the TO's and the WBC's
+business. State ``x = [p, Theta, v, omega]`` (12): base
 position [m], roll-pitch-yaw [rad], base velocity [m/s] and angular velocity [rad/s], both world
 frame; input ``u = [f_LF, f_RF, f_LH, f_RH]`` (3 per wheel), the contact forces on the wheels
 [N], world frame. The wheels are *moving* contacts: their contact points over the horizon
@@ -20,6 +20,19 @@ the CoM, which sits ``c_B`` from the base origin):
     I_W omega' = sum (r_i - c) x f_i - omega x I_W omega,   c = p + R(Theta) c_B,
 
 one RK4 step per knot interval of ``knot_dt`` over ``N`` knots (1 s horizon by default).
+
+**Wheel-aware model** (``model="wheels"``; Bjelonic et al. 2020, arXiv:2010.06322): the state is
+``[p, Theta, v, omega, r_LF, r_RF, r_LH, r_RH]`` (24), the contact points starting where the
+wheels measurably are, and the input adds each wheel's rolling speed s_i [m/s] (block ``s``).
+A stance wheel moves only along its rolling direction, ``r_i' = s_i d_i(Theta)`` with d_i the
+base's heading projected onto the terrain plane (the non-holonomic constraint: a non-steerable
+wheel rolls along the base's x axis and cannot slide sideways); a swinging wheel follows the
+plan's contact-point velocity. The lever arms of the forces are then the predicted contact
+points, and the cost adds each wheel's horizontal offset from the base against the plan's
+(``w_offset``: the legs' reach; the WBC's posture task holds the plan's leg posture), its
+contact point against the plan's (``w_contact``) and its rolling speed against the plan's
+(``w_rolling``). The WBC tracks the planned rolling speeds (with their feedback) as wheel-spin
+targets.
 
 **Real-time iteration**: at each update the RK4 steps are linearized about the previous plan
 shifted in time (the reference before the first plan) with casadi-generated derivatives, mapped
@@ -52,7 +65,7 @@ import numpy as np
 import osqp
 import pinocchio as pin
 
-from controllers.codegen import compiled
+from controllers.codegen import compiled_numpy
 from controllers.mpc_terms import (
     F_SCALE,
     BaseAcceleration,
@@ -60,6 +73,7 @@ from controllers.mpc_terms import (
     ForceTracking,
     LegTorqueLimits,
     MpcStep,
+    RollingTracking,
     SparseQpAssembler,
     SrbDynamics,
     StateTracking,
@@ -74,6 +88,9 @@ from wl_envs.rotations import matrix_to_euler
 
 NX = 12  # the state [p, Theta, v, omega]
 NU = 3 * len(LEGS)  # a force per wheel
+NXW = NX + 3 * len(LEGS)  # the wheel-aware model's state: and the contact points
+NS = len(LEGS)  # ... and its rolling speeds
+MODELS = ("srb", "wheels")
 
 
 @dataclass(frozen=True)
@@ -99,6 +116,12 @@ class MpcConfig:
             constant caps ``torque_margin tau_max``.
         eps: OSQP's absolute and relative tolerance.  max_iter: OSQP's iteration cap.
         polish: OSQP's solution polishing (an exact solve on the detected active set).
+        model: ``"srb"`` (contact points from the plan) or ``"wheels"`` (contact points as
+            states, rolling speeds as inputs; the module docstring).
+        w_offset: (wheels) weight on each wheel's horizontal offset from the base position
+            against the plan's [1/m^2].  w_contact: (wheels) on each contact point against the
+            plan's [1/m^2].  w_rolling: (wheels) on each rolling speed against the plan's
+            [(m/s)^-2].
     """
 
     horizon_s: float = 1.0
@@ -117,8 +140,14 @@ class MpcConfig:
     eps: float = 1e-4
     max_iter: int = 400
     polish: bool = False
+    model: str = "srb"
+    w_offset: float = 2e3
+    w_contact: float = 1e2
+    w_rolling: float = 10.0
 
     def __post_init__(self):
+        if self.model not in MODELS:
+            raise ConfigError(f"unknown MPC model {self.model!r}; valid: {list(MODELS)}")
         if self.knot_dt <= 0 or self.horizon_s < 2 * self.knot_dt:
             raise ConfigError(f"need knot_dt > 0 and horizon_s >= 2 knot_dt; got {self.knot_dt}, {self.horizon_s}")
         if self.update_rate_hz <= 0:
@@ -135,10 +164,13 @@ class MpcPlan:
 
     Attributes:
         t0: time of the update [s]; knot j is at ``t0 + j knot_dt``.
-        x: Shape (N+1, 12) predicted states (x[0] the measured one).
+        x: Shape (N+1, nx) predicted states (x[0] the measured one; nx 12, or 24 with the
+            contact points in the wheel-aware model).
         u: Shape (N, 12) forces [N], held over each interval.
-        K: Shape (N, 12, 12) feedback gains [N per state unit].
+        K: Shape (N, 12, nx) feedback gains [N per state unit]; (N, 16, nx) in the wheel-aware
+            model, its last 4 rows the rolling speeds' [m/s per state unit].
         contact: Shape (N, 4) bool, the contact state of each interval.
+        s: Shape (N, 4) rolling speeds [m/s] (wheel-aware model), else None.
     """
 
     t0: float
@@ -147,6 +179,7 @@ class MpcPlan:
     u: np.ndarray
     K: np.ndarray
     contact: np.ndarray
+    s: np.ndarray | None = None
 
     def interval(self, t: float) -> tuple[int, float]:
         s = (t - self.t0) / self.knot_dt
@@ -162,7 +195,15 @@ class MpcPlan:
         """u*(t) + K(t) (x - x*(t)), forces [N], zero on wheels in the air."""
         j, _ = self.interval(t)
         dx = state_difference(x, self.state(t))
-        return self.u[j] + self.K[j] @ dx
+        return self.u[j] + self.K[j][:NU] @ dx
+
+    def rolling(self, t: float, x: np.ndarray) -> np.ndarray:
+        """s*(t) + K_s(t) (x - x*(t)), the wheels' rolling speeds [m/s] (wheel-aware model)."""
+        if self.s is None:
+            raise ValueError("rolling speeds exist in the wheel-aware model only (MpcConfig(model='wheels'))")
+        j, _ = self.interval(t)
+        dx = state_difference(x, self.state(t))
+        return self.s[j] + self.K[j][NU:] @ dx
 
 
 @dataclass
@@ -220,11 +261,27 @@ def _srb_step_linearization(
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
     r = ca.SX.sym("r", NU)
+    rhs_of = _srb_rhs(mass, inertia_B, com_B, gravity_W)
+
+    def rhs(xx):
+        return rhs_of(xx, u, r)[0]
+
+    k1 = rhs(x)
+    k2 = rhs(x + 0.5 * h * k1)
+    k3 = rhs(x + 0.5 * h * k2)
+    k4 = rhs(x + h * k3)
+    F = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("srb_step", [x, u, r], [F, ca.jacobian(F, x), ca.jacobian(F, u)])
+
+
+def _srb_rhs(mass: float, inertia_B: np.ndarray, com_B: np.ndarray, gravity_W: np.ndarray):
+    """(x, u, r) -> (x', R_WB) of the single rigid body (symbolic; `_srb_step_linearization`'s
+    equations), u the forces in units of F_SCALE, r the contact points (12,) [m]."""
     I_B = ca.DM(inertia_B)
     I_B_inv = ca.DM(np.linalg.inv(inertia_B))
     c_B = ca.DM(com_B)
 
-    def rhs(xx):
+    def rhs(xx, u, r):
         roll, pitch, yaw = xx[3], xx[4], xx[5]
         cr, sr, cp, sp, cy, sy = ca.cos(roll), ca.sin(roll), ca.cos(pitch), ca.sin(pitch), ca.cos(yaw), ca.sin(yaw)
         R = ca.vertcat(
@@ -240,14 +297,50 @@ def _srb_step_linearization(
         moment = sum(ca.cross(r[3 * i : 3 * i + 3] - com, f[i]) for i in range(4))
         moment -= ca.cross(w, R @ (I_B @ (R.T @ w)))
         acc = (f[0] + f[1] + f[2] + f[3]) / mass + ca.DM(gravity_W)
-        return ca.vertcat(xx[6:9], euler_rate, acc, R @ (I_B_inv @ (R.T @ moment)))
+        return ca.vertcat(xx[6:9], euler_rate, acc, R @ (I_B_inv @ (R.T @ moment))), R
+
+    return rhs
+
+
+def _wheel_step_linearization(
+    mass: float, inertia_B: np.ndarray, com_B: np.ndarray, gravity_W: np.ndarray, h: float
+) -> ca.Function:
+    """casadi: (x, u, s, c, w, n) -> (F, dF/dx, dF/d[u; s]) of one RK4 step of length h of the
+    wheel-aware model (the module docstring): x (24,) the state with the contact points, u the
+    forces in units of F_SCALE and s the rolling speeds [m/s], held over the step; c (4,) 1 for a
+    wheel in contact over the step, 0 in the air; w (12,) the plan's contact-point velocities (a
+    swinging wheel's); n (12,) the terrain normals at the contact points.
+
+    Base: the single rigid body of `_srb_step_linearization`, its lever arms the predicted contact
+    points; stance wheel i: ``r_i' = s_i d_i``, ``d_i`` the base's x axis projected onto the plane
+    of normal n_i and normalized; swing wheel i: ``r_i' = w_i``.
+    """
+    x = ca.SX.sym("x", NXW)
+    u = ca.SX.sym("u", NU)
+    s = ca.SX.sym("s", NS)
+    c = ca.SX.sym("c", NS)
+    w = ca.SX.sym("w", NU)
+    n = ca.SX.sym("n", NU)
+    rhs_base = _srb_rhs(mass, inertia_B, com_B, gravity_W)
+
+    def rhs(xx):
+        base, R = rhs_base(xx[:NX], u, xx[NX:])
+        heading = R[:, 0]
+        rates = []
+        for i in range(NS):
+            ni = n[3 * i : 3 * i + 3]
+            d = heading - ca.dot(heading, ni) * ni
+            d = d / ca.norm_2(d)
+            rates.append(c[i] * s[i] * d + (1 - c[i]) * w[3 * i : 3 * i + 3])
+        return ca.vertcat(base, *rates)
 
     k1 = rhs(x)
     k2 = rhs(x + 0.5 * h * k1)
     k3 = rhs(x + 0.5 * h * k2)
     k4 = rhs(x + h * k3)
     F = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("srb_step", [x, u, r], [F, ca.jacobian(F, x), ca.jacobian(F, u)])
+    us = ca.vertcat(u, s)
+    return ca.Function("wheel_step", [x, u, s, c, w, n], [F, ca.jacobian(F, x), ca.jacobian(F, us)])
 
 
 class FeedbackMpc:
@@ -273,24 +366,34 @@ class FeedbackMpc:
         self.wheel_radius = model.wheel_radius
         robot = model.pin_robot()
         self.N = cfg.n_knots
-        step = _srb_step_linearization(self.mass, self.inertia_B, self.com_B, model.gravity_W, cfg.knot_dt)
-        self._linearize = compiled(step.map(self.N))
+        self.wheels = cfg.model == "wheels"
+        self.nx = NXW if self.wheels else NX  # the state's size
+        self.n_inputs = NU + NS if self.wheels else NU  # forces (and rolling speeds) per knot
+        make = _wheel_step_linearization if self.wheels else _srb_step_linearization
+        step = make(self.mass, self.inertia_B, self.com_B, model.gravity_W, cfg.knot_dt)
+        self._linearize = compiled_numpy(step.map(self.N))
         self.qp = self._build_qp(robot)
         self.reset()
 
     def _build_qp(self, robot: PinRobot) -> SparseQpAssembler:
         """The QP's terms and their assembler (fixed sparsity: OSQP keeps its pattern)."""
-        cfg, N = self.config, self.N
-        self.layout = VariableLayout(x=N * NX, u=N * NU)
+        cfg, N, nx = self.config, self.N, self.nx
+        blocks = {"x": N * nx, "u": N * NU} | ({"s": N * NS} if self.wheels else {})
+        self.layout = VariableLayout(**blocks)
         q_diag = np.concatenate([cfg.w_pos, cfg.w_rot, cfg.w_vel, cfg.w_omega]).astype(float)
         S = np.tile(np.eye(3), len(LEGS)) * (F_SCALE / self.mass)  # base acceleration per scaled force
-        costs = (
-            StateTracking(q_diag, cfg.w_terminal, N),
+        weights = self._wheel_state_weights(q_diag) if self.wheels else q_diag
+        costs = [
+            StateTracking(weights, cfg.w_terminal, N),
             ForceTracking(cfg.w_force, NU),
             BaseAcceleration(cfg.w_acc, S),
-        )
+        ]
+        inputs = (("u", NU),)
+        if self.wheels:
+            costs.append(RollingTracking(cfg.w_rolling, NS))
+            inputs = (("u", NU), ("s", NS))
         cones = self.cones = ForceCones(N, len(LEGS), self.control_model.friction, cfg.f_max / F_SCALE, FRICTION_FACETS)
-        constraints = [SrbDynamics(N, NX, NU), cones]
+        constraints = [SrbDynamics(N, nx, self.n_inputs, inputs), cones]
         if cfg.torque_limits:
             torque_map, torque_offset = _leg_torque_maps(robot, self.reference)
             envelopes = self.control_model.envelopes
@@ -304,7 +407,23 @@ class FeedbackMpc:
         self.nz, self.n_rows = self.layout.size, qp.n_rows  # the QP's variables and rows
         self._Q = costs[0].Q  # the Riccati recursion's weights are the QP's
         self._R = qp.knot_hessians["u"][0]
+        self._R_s = qp.knot_hessians["s"][0] if self.wheels else None
         return qp
+
+    def _wheel_state_weights(self, q_diag: np.ndarray) -> np.ndarray:
+        """Q of the wheel-aware model (24 x 24): the base's diagonal weights; each contact point
+        against the plan's (`w_contact`); each wheel's horizontal offset from the base position,
+        ``(r_i - p)_xy``, against the plan's (`w_offset`), which couples r_i with p."""
+        cfg = self.config
+        Q = np.zeros((NXW, NXW))
+        Q[:NX, :NX] = np.diag(q_diag)
+        Q[NX:, NX:] += cfg.w_contact * np.eye(3 * NS)
+        for i in range(NS):
+            D = np.zeros((2, NXW))
+            D[:, 0:2] = -np.eye(2)
+            D[:, NX + 3 * i : NX + 3 * i + 2] = np.eye(2)
+            Q += cfg.w_offset * D.T @ D
+        return Q
 
     def set_friction(self, mu: float) -> None:
         """The friction coefficient of the force pyramids from the next update on (the
@@ -327,10 +446,20 @@ class FeedbackMpc:
         euler[:, 2] = np.unwrap(euler[:, 2])
         x = np.concatenate([ref.base_pos[idx], euler, ref.base_vel[idx], ref.base_omega[idx]], axis=1)
         contact_pt = ref.wheel_centre[idx] - self.wheel_radius * ref.normal[idx]
+        if self.wheels:
+            x = np.concatenate([x, contact_pt.reshape(len(idx), -1)], axis=1)
         return idx, x, contact_pt
 
+    def rolling_directions(self, base_R: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        """Each wheel's rolling direction: the base's x axis projected onto the terrain plane of
+        normal `normal` (…, 4, 3), normalized (the wheel-aware model's d_i). `base_R` (…, 3, 3)."""
+        heading = base_R[..., :, 0][..., None, :]
+        d = heading - np.sum(heading * normal, axis=-1, keepdims=True) * normal
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
     def update(self, t: float, x: np.ndarray, keep_model: bool = False) -> bool:
-        """Re-solve from the measured state `x` (12,) at time `t` [s]; True when a new plan was made.
+        """Re-solve from the measured state `x` at time `t` [s]; True when a new plan was made.
+        `x`: Shape (12,), or (24,) with the wheels' measured contact points in the wheel-aware model.
 
         `keep_model` re-uses the local model (linearization) of the last update at the same `t`
         instead of linearizing again: the QP then differs only in x0 (its sensitivity to x0 is K).
@@ -351,11 +480,12 @@ class FeedbackMpc:
             return False
         N, z = self.N, res.x
         self._z = z
-        X = np.vstack([step.x0, z[self.layout["x"]].reshape(N, NX)])
+        X = np.vstack([step.x0, z[self.layout["x"]].reshape(N, self.nx)])
         U = z[self.layout["u"]].reshape(N, NU) * F_SCALE
         U[np.repeat(~step.contact, 3, axis=1)] = 0.0
         K = self._gains(step.models, step.contact)
-        self.plan = MpcPlan(t, self.config.knot_dt, X, U, K, step.contact)
+        rolling = z[self.layout["s"]].reshape(N, NS) if self.wheels else None
+        self.plan = MpcPlan(t, self.config.knot_dt, X, U, K, step.contact, rolling)
         return True
 
     def _step(self, t: float, x: np.ndarray, keep_model: bool) -> MpcStep:
@@ -366,27 +496,50 @@ class FeedbackMpc:
         times = t + cfg.knot_dt * np.arange(N + 1)
         idx, x_ref, contact_pts = self._reference_at(times)
         x0 = np.array(x, dtype=float)
+        if x0.shape != (self.nx,):
+            raise ValueError(f"the {self.config.model!r} MPC's state has {self.nx} entries, got shape {x0.shape}")
         x0[5] = x_ref[0, 5] + ((x0[5] - x_ref[0, 5] + np.pi) % (2 * np.pi) - np.pi)  # yaw next to the plan's
         mid = np.array([self.reference.index(tt) for tt in times[:-1] + 0.5 * cfg.knot_dt])
         contact = self.reference.contact[mid]
         f_ref = self.reference.wheel_force[idx[:-1]] * contact[..., None]
         step = MpcStep(x0, x_ref, contact, mid, f_ref, self.reference.base_acc[idx[:-1]], [])
+        nx, nu = self.nx, self.n_inputs
+        if self.wheels:
+            ref = self.reference
+            normal = ref.normal[mid]
+            directions = self.rolling_directions(ref.base_R[mid], normal)
+            step.s_ref = np.sum(ref.wheel_centre_vel[mid] * directions, axis=-1)
         if keep_model and self._model is not None and self._model[0] == t:
             _, x_lin, u_lin, F, A_all, B_all = self._model
         else:
             if self.plan is not None:
                 guess = self._shifted_guess(t, x0)
-                x_lin = np.vstack([x0, guess[: (N - 1) * NX].reshape(N - 1, NX)])
-                u_lin = guess[N * NX :].reshape(N, NU)
+                x_lin = np.vstack([x0, guess[: (N - 1) * nx].reshape(N - 1, nx)])
+                rest = guess[N * nx :]
+                u_lin = (
+                    rest.reshape(N, NU)
+                    if not self.wheels
+                    else np.hstack([rest[: N * NU].reshape(N, NU), rest[N * NU :].reshape(N, NS)])
+                )
             else:
                 x_lin = np.vstack([x0, x_ref[1:N]])
-                u_lin = step.u_ref
-            F, A_all, B_all = self._linearize(x_lin.T, u_lin.T, contact_pts[:N].reshape(N, NU).T)
-            F, A_all, B_all = np.asarray(F), np.asarray(A_all), np.asarray(B_all)
+                u_lin = np.hstack([step.u_ref, step.s_ref]) if self.wheels else step.u_ref
+            if self.wheels:
+                args = (
+                    x_lin.T,
+                    u_lin[:, :NU].T,
+                    u_lin[:, NU:].T,
+                    contact.astype(float).T,
+                    self.reference.wheel_centre_vel[mid].reshape(N, NU).T,
+                    normal.reshape(N, NU).T,
+                )
+            else:
+                args = (x_lin.T, u_lin.T, contact_pts[:N].reshape(N, NU).T)
+            F, A_all, B_all = self._linearize(*args)
             self._model = (t, x_lin, u_lin, F, A_all, B_all)
         for k in range(N):
-            Phi = A_all[:, k * NX : (k + 1) * NX]
-            G = B_all[:, k * NU : (k + 1) * NU]
+            Phi = A_all[:, k * nx : (k + 1) * nx]
+            G = B_all[:, k * nu : (k + 1) * nu]
             step.models.append((Phi, G, F[:, k] - Phi @ x_lin[k] - G @ u_lin[k]))
         return step
 
@@ -422,21 +575,36 @@ class FeedbackMpc:
         plan, N = self.plan, self.N
         times = t + self.config.knot_dt * np.arange(N + 1)
         xs = np.array([plan.state(tt) for tt in times[1:]])
-        us = np.array([plan.u[plan.interval(tt)[0]] for tt in times[:-1]]) / F_SCALE
-        return np.concatenate([xs.reshape(-1), us.reshape(-1)])
+        j = [plan.interval(tt)[0] for tt in times[:-1]]
+        us = plan.u[j] / F_SCALE
+        parts = [xs.reshape(-1), us.reshape(-1)]
+        if plan.s is not None:
+            parts.append(plan.s[j].reshape(-1))
+        return np.concatenate(parts)
 
     def _gains(self, models, contact) -> np.ndarray:
         """Riccati recursion of the QP's local model and cost, lifted wheels' forces eliminated."""
         cfg, N = self.config, self.N
         S = cfg.w_terminal * self._Q
-        K = np.zeros((N, NU, NX))
+        K = np.zeros((N, self.n_inputs, self.nx))
         R_phys = self._R / F_SCALE**2
+        scale = np.full(self.n_inputs, F_SCALE)
+        if self.wheels:  # the rolling speeds are in m/s, and act only in contact
+            R_phys = np.block([[R_phys, np.zeros((NU, NS))], [np.zeros((NS, NU)), self._R_s]])
+            scale[NU:] = 1.0
+        selections: dict = {}  # per contact pattern: the inputs that act, their scale and R
         for k in range(N - 1, -1, -1):
             Phi, G, _ = models[k]
-            cols = np.repeat(contact[k], 3)
-            B = G[:, cols] / F_SCALE
+            key = tuple(contact[k])
+            if key not in selections:
+                cols = np.repeat(contact[k], 3)
+                if self.wheels:
+                    cols = np.concatenate([cols, contact[k]])
+                cols = np.flatnonzero(cols)
+                selections[key] = (cols, scale[cols], R_phys[np.ix_(cols, cols)])
+            cols, scale_k, R = selections[key]
+            B = G[:, cols] / scale_k
             if B.shape[1]:
-                R = R_phys[np.ix_(cols, cols)]
                 BS = B.T @ S
                 Kk = -np.linalg.solve(R + BS @ B, BS @ Phi)
                 K[k][cols] = Kk

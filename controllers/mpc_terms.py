@@ -1,9 +1,11 @@
 """The MPC's cost and constraint terms and the assembler of its fixed-pattern sparse QP.
 
 Variables (`controllers.qp_terms.VariableLayout`): block ``x``, the predicted states
-x_1 .. x_N (N x 12: [p, Theta, v, omega], `controllers.mpc`), then block ``u``, the contact
-forces u_0 .. u_N-1 (N x 3 per wheel, world frame, in units of `F_SCALE`). x_0 is the measured
-state, not a variable.
+x_1 .. x_N (N x 12: [p, Theta, v, omega], `controllers.mpc`; N x 24 with the wheels' contact
+points appended in the wheel-aware model), then block ``u``, the contact forces u_0 .. u_N-1
+(N x 3 per wheel, world frame, in units of `F_SCALE`), and in the wheel-aware model block ``s``,
+the wheels' rolling speeds s_0 .. s_N-1 (N x 1 per wheel [m/s]). x_0 is the measured state, not
+a variable.
 
 OSQP keeps its factorization's pattern between updates, so a constraint gives its sparsity
 pattern once (`pattern`: local rows, columns of z) and, at every update, its values in that
@@ -38,7 +40,9 @@ class MpcStep:
         f_ref: Shape (N, n_wheels, 3): reference forces at the knots [N], zero in the air.
         base_acc_ref: Shape (N, 3): reference base acceleration at the knots [m/s^2].
         models: per interval k, (Phi_k, G_k, c_k): the local model
-            ``x_k+1 = Phi_k x_k + G_k u_k + c_k`` (u in units of F_SCALE).
+            ``x_k+1 = Phi_k x_k + G_k u_k + c_k`` (u in units of F_SCALE; with the rolling
+            speeds s_k [m/s] after the forces in the wheel-aware model).
+        s_ref: Shape (N, n_wheels): the reference's rolling speeds [m/s] (wheel-aware model).
     """
 
     x0: np.ndarray
@@ -48,6 +52,7 @@ class MpcStep:
     f_ref: np.ndarray
     base_acc_ref: np.ndarray
     models: list
+    s_ref: np.ndarray | None = None
 
     @property
     def u_ref(self) -> np.ndarray:
@@ -70,20 +75,27 @@ def _wheel_forces(layout: VariableLayout, n_knots: int, n_wheels: int):
 
 # -- costs -------------------------------------------------------------------------------------
 class StateTracking:
-    """``sum_k 0.5 (x_k - x_ref,k)' Q (x_k - x_ref,k)``, Q diagonal (`MpcConfig` weights), the
-    last knot's weighted by `terminal`."""
+    """``sum_k 0.5 (x_k - x_ref,k)' Q (x_k - x_ref,k)``, the last knot's weighted by `terminal`.
+    `weights`: Q's diagonal (`MpcConfig` weights), or Q itself (symmetric; the wheel-aware model
+    couples each contact point with the base position)."""
 
     block = "x"
 
-    def __init__(self, q_diag: np.ndarray, terminal: float, n_knots: int):
-        self.q_diag, self.terminal, self.n = q_diag, terminal, n_knots
-        self.Q = np.diag(q_diag)
+    def __init__(self, weights: np.ndarray, terminal: float, n_knots: int):
+        weights = np.asarray(weights, float)
+        self.terminal, self.n = terminal, n_knots
+        self.Q = np.diag(weights) if weights.ndim == 1 else weights
+        self._diagonal = weights.ndim == 1
+        self.q_diag = np.diag(self.Q).copy()
 
     def hessian(self, k: int) -> np.ndarray:
         return self.terminal * self.Q if k == self.n - 1 else self.Q
 
     def linear(self, step: MpcStep) -> np.ndarray:
-        c = -(self.q_diag[None, :] * step.x_ref[1:]).copy()
+        if self._diagonal:
+            c = -(self.q_diag[None, :] * step.x_ref[1:]).copy()
+        else:
+            c = -(step.x_ref[1:] @ self.Q)
         c[-1] *= self.terminal
         return c
 
@@ -102,6 +114,22 @@ class ForceTracking:
 
     def linear(self, step: MpcStep) -> np.ndarray:
         return -(self.weight * step.u_ref)
+
+
+class RollingTracking:
+    """``w/2 |s_k - s_ref,k|^2`` on the wheels' rolling speeds [(m/s)^-2] (block ``s``, the
+    wheel-aware model); in the air it alone sets s, which moves no contact point there."""
+
+    block = "s"
+
+    def __init__(self, weight: float, n_wheels: int):
+        self.weight, self.H = weight, weight * np.eye(n_wheels)
+
+    def hessian(self, k: int) -> np.ndarray:
+        return self.H
+
+    def linear(self, step: MpcStep) -> np.ndarray:
+        return -(self.weight * step.s_ref)
 
 
 class BaseAcceleration:
@@ -125,9 +153,13 @@ class BaseAcceleration:
 # -- constraints -------------------------------------------------------------------------------
 class SrbDynamics:
     """The local model as equalities, one block row per interval:
-    ``x_k+1 - Phi_k x_k - G_k u_k = c_k`` (``+ Phi_0 x_0`` on the right for k = 0)."""
+    ``x_k+1 - Phi_k x_k - G_k u_k = c_k`` (``+ Phi_0 x_0`` on the right for k = 0). `inputs`:
+    the input blocks and their sizes per knot, in the order of G's columns (default: ``u`` alone)."""
 
-    def __init__(self, n_knots: int, nx: int, nu: int):
+    def __init__(self, n_knots: int, nx: int, nu: int, inputs: tuple[tuple[str, int], ...] | None = None):
+        self.inputs = inputs or (("u", nu),)
+        if sum(size for _, size in self.inputs) != nu:
+            raise ValueError(f"input blocks {self.inputs} do not add up to nu = {nu}")
         self.n, self.nx, self.nu = n_knots, nx, nu
         self.n_rows = n_knots * nx
 
@@ -141,7 +173,8 @@ class SrbDynamics:
                 rows.append(np.repeat(r, nx))
                 cols.append(np.tile(_knot_columns(layout, "x", k - 1, nx), nx))  # x_k, row-major
             rows.append(np.repeat(r, self.nu))
-            cols.append(np.tile(_knot_columns(layout, "u", k, self.nu), nx))
+            inputs = [_knot_columns(layout, block, k, size) for block, size in self.inputs]
+            cols.append(np.tile(np.concatenate(inputs), nx))
         return np.concatenate(rows), np.concatenate(cols)
 
     def values(self, step: MpcStep) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -5,7 +5,8 @@ A controller is a factory ``env -> policy``; the policy offers SB3's
 ``reset()`` (`controllers.policy`), and optionally ``info() -> dict`` of counters and timings that
 land in the episode's row. A *spec* names a controller in a way every worker process can resolve:
 
-- a built-in name (`CONTROLLERS`): ``expert``, ``wbc_only``, ``learned_reference``, ``expert_pd``
+- a built-in name (`CONTROLLERS`): ``expert``, ``expert_wheels`` (the expert with the wheel-aware
+  MPC, `controllers.mpc.MpcConfig.model`), ``wbc_only``, ``learned_reference``, ``expert_pd``
   (the expert's answers as 50 Hz pd actions, `baselines.imitation.teacher`), ``bc``, ``dagger``
   (`baselines.imitation`) and ``ppo`` (`baselines.rl.ppo`), the last four on their shipped
   checkpoints' scenarios;
@@ -33,6 +34,13 @@ def _expert(env):
     from controllers.expert import ExpertPolicy
 
     return ExpertPolicy(env)
+
+
+def _expert_wheels(env):
+    from controllers.expert import ExpertPolicy
+    from controllers.mpc import MpcConfig
+
+    return ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"))
 
 
 def _learned_reference(env):
@@ -88,6 +96,7 @@ def _learned_reference_supports(scenario: str) -> bool:
 
 CONTROLLERS: dict[str, Callable] = {
     "expert": _expert,
+    "expert_wheels": _expert_wheels,
     "wbc_only": _wbc_only,
     "learned_reference": _learned_reference,
     "expert_pd": _expert_pd,

@@ -371,6 +371,7 @@ def test_a_bare_run_never_writes_into_results(monkeypatch, tmp_path):
         Task("TrotForward", "expert", "to", "nominal", 0),
         Task("Drive", "wbc_only", "to", "hardware", 1),
         Task("Drive", "expert", "to", "hardware", 1),  # the latency draws: the MPC's update grid
+        Task("Gap", "expert_wheels", "to", "nominal", 0),
         Task("Gap", "expert_pd", "to", "nominal", 3),
         Task("PaceForward", "dagger", "to", "push", 2),
     ],
