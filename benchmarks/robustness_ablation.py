@@ -11,7 +11,9 @@ Mechanisms (`controllers.wbc.WbcConfig`):
 - ``delay``: delay compensation of 12.5 ms (the middle of the benchmark's 0–25 ms actuator
   delay) against none (the default);
 - ``mpc_torque`` (the expert only): the MPC's joint-torque limits
-  (`controllers.mpc.MpcConfig.torque_limits`) off (the default) against on.
+  (`controllers.mpc.MpcConfig.torque_limits`) off (the default) against on;
+- ``wheel_spin`` (the wheel-aware expert only): the WBC tracking the wheel-aware MPC's rolling
+  speeds as wheel-spin targets (`MpcConfig.track_rolling`, the default) against the IK's spin.
 
 Each on the conditions it is for; the friction estimate and the delay compensation also on
 ``nominal`` (what the margin and a delay assumed where there is none cost; the contact
@@ -52,6 +54,11 @@ MECHANISMS = {
         {"off": {}, "on": {"mpc": {"torque_limits": True}}},
         ("expert",),
     ),
+    "wheel_spin": (
+        ("nominal", "push", "actuator", "hardware"),
+        {"planned": {}, "ik": {"mpc": {"track_rolling": False}}},
+        ("expert_wheels",),
+    ),
 }
 CONTROLLERS = ("expert", "wbc_only")
 
@@ -77,9 +84,11 @@ def run_one(job: tuple, runs: str) -> dict:
     env, _ = make_env(task)
     overrides = MECHANISMS[mechanism][1][setting]
     kwargs = {"wbc_config": WbcConfig(**overrides.get("wbc", {}))}
-    if task.controller == "expert":
-        kwargs["mpc_config"] = MpcConfig(**overrides.get("mpc", {}))
-    policy = {"expert": ExpertPolicy, "wbc_only": WbcOnlyPolicy}[task.controller](env, **kwargs)
+    if task.controller in ("expert", "expert_wheels"):
+        model = {"model": "wheels"} if task.controller == "expert_wheels" else {}
+        kwargs["mpc_config"] = MpcConfig(**model, **overrides.get("mpc", {}))
+    cls = WbcOnlyPolicy if task.controller == "wbc_only" else ExpertPolicy
+    policy = cls(env, **kwargs)
     _, _, info = rollout(env, policy, seed=task.env_seed)
     extra = policy.info()
     row = {

@@ -88,6 +88,9 @@ class ExpertPolicy(WbcPolicy):
         joint_vel = ref.joint_vel
         if mpc.wheels:
             points = measured_points
+        else:
+            points = self.reference.wheel_centre[i] - mpc.wheel_radius * self.reference.normal[i]
+        if mpc.wheels and mpc.config.track_rolling:
             # the planned rolling speeds (with their feedback) as wheel-spin targets: a wheel
             # spinning at w about its axis (+y of its leg) rolls forward at w r
             ref_rate = np.sum(
@@ -98,8 +101,6 @@ class ExpertPolicy(WbcPolicy):
             change = (plan.rolling(t, x) - ref_rate) / mpc.wheel_radius
             joint_vel = ref.joint_vel.copy()
             joint_vel[WHEEL_JOINT_SLOTS] += np.where(np.asarray(ref.contact, bool), change, 0.0)
-        else:
-            points = self.reference.wheel_centre[i] - mpc.wheel_radius * self.reference.normal[i]
         moment = np.cross(points - com, force).sum(axis=0)  # one call: np.cross costs ~50 us each
         I_W = R @ mpc.inertia_B @ R.T
         return WbcTarget(

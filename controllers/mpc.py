@@ -122,6 +122,11 @@ class MpcConfig:
             against the plan's [1/m^2].  w_contact: (wheels) on each contact point against the
             plan's [1/m^2].  w_rolling: (wheels) on each rolling speed against the plan's
             [(m/s)^-2].
+        track_rolling: (wheels) the WBC tracks the planned rolling speeds, with their feedback, as
+            the stance wheels' spin targets (the default); False keeps the IK's spin (the MPC's
+            rolling speeds then only predict). Measured (`benchmarks/robustness_ablation.py`,
+            35 episodes each, tracking against not): survival under `hardware` 86 against 71 %,
+            `actuator` 91 against 94 %; error on `nominal` and `push` 1.1 and 0.9 mm lower.
     """
 
     horizon_s: float = 1.0
@@ -144,6 +149,7 @@ class MpcConfig:
     w_offset: float = 2e3
     w_contact: float = 1e2
     w_rolling: float = 10.0
+    track_rolling: bool = True
 
     def __post_init__(self):
         if self.model not in MODELS:
