@@ -144,6 +144,22 @@ SCENARIOS: dict[str, Scenario] = {
     )
 }
 
+PARAMETER_RANGES: dict[str, dict[str, tuple[float, float]]] = {
+    "TrotForward": {"goal_x": (0.9, 1.5), "goal_y": (-0.2, 0.2)},
+    "TrotCurve": {"goal_x": (0.8, 1.2), "goal_y": (0.3, 0.7), "goal_yaw": (0.5, 1.0)},
+    "PaceForward": {"goal_x": (0.9, 1.5), "goal_y": (-0.1, 0.1)},
+    "OverlapWalkCurve": {"goal_x": (0.8, 1.2), "goal_y": (0.2, 0.6), "goal_yaw": (0.4, 0.8)},
+    "Gap": {"gap_width": (0.15, 0.25), "goal_x": (1.9, 2.2)},
+    "Stairs": {"step_height": (0.06, 0.14), "goal_x": (2.0, 2.4)},
+    "Drive": {"goal_x": (1.5, 2.5), "goal_y": (-0.3, 0.3)},
+}
+"""The range [low, high] of every overridable parameter of each registered scenario (m, rad) that
+the project claims to plan and track, the rest at the scenario's default (duration 2.4 s): goals
+at 0.4-1.05 m/s on average, gaps of 0.15-0.25 m (0.3 m plans converge on motions that fail the
+0.01 s dynamics check), steps of 6-14 cm. `benchmarks/variant_sweep.py` draws variants uniformly
+from these ranges and measures how many plan, pass the check and are tracked
+(`results/variant_sweep.md`)."""
+
 _SCENARIO_KEYS = {"goal_xy", "goal_yaw", "start_xy", "start_yaw", "duration", "gait", "nominal_speed", "terrain"}
 _COORDINATE_KEYS = {
     "goal_x": ("goal_xy", 0),

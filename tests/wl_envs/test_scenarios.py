@@ -139,3 +139,30 @@ def test_scenario_specs_name_variants_for_the_command_lines(tmp_path):
         parse_scenario(str(tmp_path / "missing.json"))
     with pytest.raises(UnknownNameError, match="TrotForward"):
         parse_scenario("Gapp:gap_width=0.3")
+
+
+def test_parameter_ranges_cover_every_scenario_and_hold_its_default():
+    """`PARAMETER_RANGES` documents every registered scenario; each range is accepted by
+    `make_scenario` at both ends, is not empty, and holds the registered scenario's own value."""
+    from wl_envs.scenarios import PARAMETER_RANGES
+
+    assert set(PARAMETER_RANGES) == set(SCENARIOS)
+    for name, ranges in PARAMETER_RANGES.items():
+        base = SCENARIOS[name]
+        default = {
+            "goal_x": base.goal_xy[0],
+            "goal_y": base.goal_xy[1],
+            "goal_yaw": base.goal_yaw,
+            **{f: getattr(base.terrain, f) for f in ("gap_width", "step_height") if hasattr(base.terrain, f)},
+        }
+        for key, (low, high) in ranges.items():
+            assert low < high, (name, key)
+            assert low <= default[key] <= high, (name, key, default[key])
+            for value in (low, high):
+                variant = make_scenario(name, **{key: value})
+                read = {
+                    "goal_x": variant.goal_xy[0],
+                    "goal_y": variant.goal_xy[1],
+                    "goal_yaw": variant.goal_yaw,
+                }.get(key, getattr(variant.terrain, key, None))
+                assert read == value, (name, key)

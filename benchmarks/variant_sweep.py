@@ -1,0 +1,193 @@
+"""Random scenario variants, planned cold and tracked: how far the TO and the expert carry over the
+documented parameter ranges (`wl_envs.scenarios.PARAMETER_RANGES`).
+
+Draws ``--variants`` variants with a fixed seed: round-robin over the registered scenarios, each
+parameter uniform in its range. For each variant, in a worker process:
+
+1. **plan cold**: `planners.to.solver.plan` from the gait's heuristic initial guess, with the
+   process's solver cache emptied first (so the NLP's construction and IPOPT's setup are paid, as
+   by a new process), under the default `TOConfig` (its 500-iteration / 60 s CPU caps and the
+   0.01 s fine-grid check): a plan is *checked* when `plan` returns it (converged, or stopped at
+   a cap on an iterate that passes the check), else the `PlanningError`'s status and the failed
+   families are recorded;
+2. **track**: the checked plan with the expert (rigid-body MPC) and the wheel-aware expert
+   (`expert_wheels`), nominal conditions, from the reference's start (``reset(seed=0)``).
+
+One JSON file per variant under ``--runs`` (written atomically; a rerun resumes), the summary in
+``results/variant_sweep.{md,csv}``: per scenario the share planned and checked, each expert's
+success over the variants (and over the planned ones), and the median build, solve and
+iteration counts.
+
+Run: ``python benchmarks/variant_sweep.py [--variants 56] [--seed 0] [--workers 2]
+[--runs runs/variant_sweep] [--out results]``. About 1.5 min per variant on one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from baselines.executor import execute
+from wl_envs.files import atomic_write
+from wl_envs.scenarios import PARAMETER_RANGES, SCENARIOS
+
+
+def draw_variants(n: int, seed: int) -> list[dict]:
+    """`n` variants ``{"index", "scenario", "params"}``: scenarios in turn, parameters uniform."""
+    rng = np.random.default_rng(seed)
+    names = list(SCENARIOS)
+    out = []
+    for i in range(n):
+        name = names[i % len(names)]
+        params = {k: round(float(rng.uniform(lo, hi)), 4) for k, (lo, hi) in PARAMETER_RANGES[name].items()}
+        out.append({"index": i, "scenario": name, "params": params})
+    return out
+
+
+def _track(scenario, trajectory, model: str) -> dict:
+    from controllers.expert import ExpertPolicy
+    from controllers.mpc import MpcConfig
+    from controllers.policy import rollout
+    from wl_envs.env import WheeledLeggedEnv
+
+    env = WheeledLeggedEnv(scenario, reference=trajectory)
+    policy = ExpertPolicy(env, mpc_config=MpcConfig(model=model))
+    _, _, info = rollout(env, policy, seed=0)
+    row = {"success": bool(info.get("is_success", False)), "error_m": float(env.tracking_errors().position_m)}
+    env.close()
+    return row
+
+
+def run_one(variant: dict, runs: str) -> dict:
+    """Plan and track one variant (its row, also written under `runs`)."""
+    from planners.to import solver
+    from wl_envs.errors import PlanningError
+    from wl_envs.scenarios import make_scenario
+
+    path = Path(runs) / f"{variant['index']:03d}_{variant['scenario']}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    scenario = make_scenario(variant["scenario"], **variant["params"])
+    solver._SOLVERS.clear()  # a cold plan: the NLP built and IPOPT set up anew
+    row = {**variant, "params": json.dumps(variant["params"], sort_keys=True)}
+    t0 = time.perf_counter()
+    try:
+        result = solver.plan(scenario)
+        stats, planned, failed = result.stats, True, ""
+    except PlanningError as e:
+        stats, planned, failed = dict(e.stats or {}), False, ",".join(getattr(e, "failed", ()) or ()) or e.status
+        result = None
+    row.update(
+        {
+            "planned": planned,
+            "status": stats.get("status", ""),
+            "failed_checks": failed,
+            "accepted_at_cap": bool(stats.get("accepted_at_cap", False)),
+            "iterations": int(stats.get("iterations", -1)),
+            "build_s": float(stats.get("build_time_s", float("nan"))),
+            "solve_s": float(stats.get("solve_time_s", float("nan"))),
+            "plan_wall_s": time.perf_counter() - t0,
+        }
+    )
+    for name, model in (("expert", "srb"), ("expert_wheels", "wheels")):
+        tracked = _track(scenario, result.trajectory, model) if planned else {"success": False, "error_m": float("nan")}
+        row[f"{name}_success"], row[f"{name}_error_m"] = tracked["success"], tracked["error_m"]
+    atomic_write(path, json.dumps(row))
+    return row
+
+
+def summarize(df: pd.DataFrame) -> tuple[pd.DataFrame, str]:
+    groups = [(name, df[df.scenario == name]) for name in SCENARIOS if (df.scenario == name).any()]
+    groups.append(("all", df))
+    rows = []
+    for name, g in groups:
+        ok = g[g.planned]
+        rows.append(
+            {
+                "scenario": name,
+                "variants": len(g),
+                "planned": float(g.planned.mean()),
+                "accepted_at_cap": int(g.accepted_at_cap.sum()),
+                "expert_success": float(g.expert_success.mean()),
+                "expert_wheels_success": float(g.expert_wheels_success.mean()),
+                "expert_success_of_planned": float(ok.expert_success.mean()) if len(ok) else float("nan"),
+                "expert_wheels_success_of_planned": float(ok.expert_wheels_success.mean()) if len(ok) else float("nan"),
+                "median_build_s": float(g.build_s.median()),
+                "median_solve_s": float(g.solve_s.median()),
+                "median_iterations": float(g.iterations.median()),
+            }
+        )
+    table = pd.DataFrame(rows)
+    lines = [
+        "# Random scenario variants: planned cold, checked, tracked",
+        "",
+        f"{len(df)} variants drawn uniformly from `wl_envs.scenarios.PARAMETER_RANGES` "
+        "(`benchmarks/variant_sweep.py`): the default TO from its heuristic guess in a cleared process cache, "
+        "the 0.01 s check, then the expert (rigid-body MPC) and the wheel-aware expert on the plan, nominal. "
+        "Success: no fall and within 0.2 m of the goal; over all variants (a variant without a plan counts "
+        "as a failure) and, in brackets, over the planned ones.",
+        "",
+        "| scenario | variants | planned and checked | at the cap | expert | expert_wheels "
+        "| build / solve [s] (median) | IPOPT iterations (median) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['scenario']} | {r['variants']} | {100 * r['planned']:.0f} % | {r['accepted_at_cap']} | "
+            f"{100 * r['expert_success']:.0f} % ({100 * r['expert_success_of_planned']:.0f} %) | "
+            f"{100 * r['expert_wheels_success']:.0f} % ({100 * r['expert_wheels_success_of_planned']:.0f} %) | "
+            f"{r['median_build_s']:.1f} / {r['median_solve_s']:.1f} | {r['median_iterations']:.0f} |"
+        )
+    failed = df[~df.planned]
+    if len(failed):
+        lines += ["", "Variants without a checked plan:", "", "| scenario | parameters | status | failed checks |"]
+        lines.append("|---|---|---|---|")
+        for r in failed.itertuples():
+            lines.append(f"| {r.scenario} | `{r.params}` | {r.status} | {r.failed_checks} |")
+    return table, "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--variants", type=int, default=56, help="how many variants (round-robin over the scenarios)")
+    ap.add_argument("--seed", type=int, default=0, help="the draw's seed")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes (each plan holds ~2.5 GB)")
+    ap.add_argument("--runs", default="runs/variant_sweep", help="per-variant files (resumed)")
+    ap.add_argument("--out", default="results", help="folder for variant_sweep.{md,csv}")
+    args = ap.parse_args(argv)
+    if args.variants < 1 or args.workers < 1:
+        ap.error("--variants and --workers must be >= 1")
+    variants = draw_variants(args.variants, args.seed)
+    Path(args.runs).mkdir(parents=True, exist_ok=True)
+    rows: list[dict] = []
+    try:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(variants), desc="variants")
+    except ImportError:  # pragma: no cover
+        bar = None
+
+    def done(row: dict) -> None:
+        rows.append(row)
+        if bar is not None:
+            bar.update()
+
+    execute(partial(run_one, runs=args.runs), variants, done, workers=args.workers)
+    if bar is not None:
+        bar.close()
+    table, md = summarize(pd.DataFrame(rows).sort_values("index"))
+    out = Path(args.out)
+    atomic_write(out / "variant_sweep.csv", table.to_csv(index=False))
+    atomic_write(out / "variant_sweep.md", md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
