@@ -1,6 +1,7 @@
-"""Where a TO solve's time goes, for one scenario: building the problem (Python graph +
-casadi's derivative generation), casadi function evaluations inside IPOPT, and the rest of
-IPOPT (its linear algebra with MUMPS). Writes ``results/to_profile.json``.
+"""Where a TO solve's time goes, for one scenario: building the problem (the Python graph,
+``nlp_build_s``, and casadi's derivative generation in IPOPT's setup, ``solver_setup_s``),
+casadi function evaluations inside IPOPT, and the rest of IPOPT (its linear algebra with
+MUMPS). Writes ``results/to_profile.json``.
 Run: ``python benchmarks/to_profile.py [SCENARIO]`` (default TrotForward)."""
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ def main(name: str = "TrotForward") -> dict:
     row = {
         "scenario": name,
         "build_time_s": st["build_time_s"],
+        "nlp_build_s": st["nlp_build_s"],
+        "solver_setup_s": st["solver_setup_s"],
         "solve_time_s": st["solve_time_s"],
         "iterations": st["iterations"],
         "function_time_s": st["function_time_s"],

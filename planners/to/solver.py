@@ -195,6 +195,7 @@ def plan(
     st = solver.stats()
     w = np.asarray(sol["x"]).ravel()
     stats = _solve_stats(nlp, sol, st, solve_s, build_s + setup_s)
+    stats["nlp_build_s"], stats["solver_setup_s"] = build_s, setup_s  # the Python graph; IPOPT's derivatives
     lam_g, lam_x = (np.asarray(sol[k]).ravel() for k in ("lam_g", "lam_x"))
     at_cap = stats["status"] in CAP_STATUSES and stats["constraint_violation"] <= ACCEPT_VIOLATION
     result = TOResult(

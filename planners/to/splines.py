@@ -13,9 +13,33 @@ from collections.abc import Sequence
 
 import casadi as ca
 
+_SYMBOLIC = (ca.SX, ca.MX)
+_HERMITE: dict[tuple[int, int], ca.Function] = {}
+
 
 def hermite(x0, v0, x1, v1, duration, s):
-    """(position, velocity, acceleration) at local time `s` of the cubic from (x0, v0) to (x1, v1)."""
+    """(position, velocity, acceleration) at local time `s` of the cubic from (x0, v0) to (x1, v1).
+
+    On casadi symbols it calls one cached casadi Function of the same arithmetic: casadi builds
+    the expression in C++ instead of one Python operator call per node (the TO's construction
+    calls this ~5,000 times)."""
+    args = (x0, v0, x1, v1, duration, s)
+    if any(isinstance(a, _SYMBOLIC) for a in args):
+        shape = next((_matrix_shape(a) for a in args[:4] if hasattr(a, "shape")), (1, 1))
+        if shape not in _HERMITE:
+            sym = [ca.SX.sym(name, *shape) for name in ("x0", "v0", "x1", "v1")]
+            d, t = ca.SX.sym("duration"), ca.SX.sym("s")
+            _HERMITE[shape] = ca.Function("hermite", [*sym, d, t], list(_hermite(*sym, d, t)))
+        return tuple(_HERMITE[shape](*args))
+    return _hermite(*args)
+
+
+def _matrix_shape(a) -> tuple[int, int]:
+    shape = tuple(a.shape)
+    return shape if len(shape) == 2 else ((shape[0], 1) if shape else (1, 1))
+
+
+def _hermite(x0, v0, x1, v1, duration, s):
     tau = s / duration
     t2, t3 = tau * tau, tau * tau * tau
     h00, h10, h01, h11 = 2 * t3 - 3 * t2 + 1, t3 - 2 * t2 + tau, -2 * t3 + 3 * t2, t3 - t2
@@ -63,8 +87,21 @@ def euler_rates_matrix(euler):
     )
 
 
+_ROTATION: list[ca.Function] = []
+
+
 def rotation_matrix(euler):
-    """R_WB = Rz(yaw) Ry(pitch) Rx(roll) as a casadi expression."""
+    """R_WB = Rz(yaw) Ry(pitch) Rx(roll) as a casadi expression (on a casadi symbol through one
+    cached casadi Function of the same arithmetic, as `hermite`)."""
+    if isinstance(euler, _SYMBOLIC):
+        if not _ROTATION:
+            sym = ca.SX.sym("euler", 3)
+            _ROTATION.append(ca.Function("rotation_matrix", [sym], [_rotation_matrix(sym)]))
+        return _ROTATION[0](euler)
+    return _rotation_matrix(euler)
+
+
+def _rotation_matrix(euler):
     r, p, y = euler[0], euler[1], euler[2]
     cr, sr, cp, sp, cy, sy = ca.cos(r), ca.sin(r), ca.cos(p), ca.sin(p), ca.cos(y), ca.sin(y)
     return ca.vertcat(
