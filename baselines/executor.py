@@ -98,3 +98,20 @@ def execute(
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def execute_all(fn: Callable, tasks: Iterable, workers: int = 1, desc: str = "tasks") -> list:
+    """`execute` on the local process pool with a progress bar (tqdm): every task's result, in
+    completion order."""
+    from tqdm import tqdm
+
+    tasks = list(tasks)
+    results: list = []
+    with tqdm(total=len(tasks), desc=desc) as bar:
+
+        def done(result) -> None:
+            results.append(result)
+            bar.update()
+
+        execute(fn, tasks, done, workers=workers)
+    return results

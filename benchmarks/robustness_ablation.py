@@ -39,7 +39,7 @@ import pandas as pd
 
 import wl_envs  # noqa: F401
 from baselines.bench.episode import Task, make_env
-from baselines.executor import execute
+from baselines.executor import execute_all
 from wl_envs.files import atomic_write
 from wl_envs.scenarios import SCENARIOS
 
@@ -189,22 +189,7 @@ def main(argv=None) -> None:
         for seed in range(args.seeds)
     ]
     Path(args.runs).mkdir(parents=True, exist_ok=True)
-    rows: list[dict] = []
-    try:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), desc="episodes")
-    except ImportError:  # pragma: no cover
-        bar = None
-
-    def done(row: dict) -> None:
-        rows.append(row)
-        if bar is not None:
-            bar.update()
-
-    execute(partial(run_one, runs=args.runs), jobs, done, workers=args.workers)
-    if bar is not None:
-        bar.close()
+    rows = execute_all(partial(run_one, runs=args.runs), jobs, workers=args.workers, desc="episodes")
     summary, md = summarize(pd.DataFrame(rows))
     out = Path(args.out)
     meta = {"seeds": args.seeds, "scenarios": scenarios, "mechanisms": {m: MECHANISMS[m] for m in mechanisms}}

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from baselines.executor import execute
+from baselines.executor import execute_all
 from wl_envs.files import atomic_write
 from wl_envs.scenarios import PARAMETER_RANGES, SCENARIOS
 
@@ -165,22 +165,7 @@ def main(argv=None) -> int:
         ap.error("--variants and --workers must be >= 1")
     variants = draw_variants(args.variants, args.seed)
     Path(args.runs).mkdir(parents=True, exist_ok=True)
-    rows: list[dict] = []
-    try:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(variants), desc="variants")
-    except ImportError:  # pragma: no cover
-        bar = None
-
-    def done(row: dict) -> None:
-        rows.append(row)
-        if bar is not None:
-            bar.update()
-
-    execute(partial(run_one, runs=args.runs), variants, done, workers=args.workers)
-    if bar is not None:
-        bar.close()
+    rows = execute_all(partial(run_one, runs=args.runs), variants, workers=args.workers, desc="variants")
     table, md = summarize(pd.DataFrame(rows).sort_values("index"))
     out = Path(args.out)
     atomic_write(out / "variant_sweep.csv", table.to_csv(index=False))
