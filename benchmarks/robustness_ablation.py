@@ -47,6 +47,11 @@ MECHANISMS = {
     # name: (conditions, {setting: {"wbc": WbcConfig overrides, "mpc": MpcConfig overrides}}[, controllers]);
     # the first setting is today's default; the controllers default to CONTROLLERS
     "friction": (("low_friction", "nominal"), {"on": {}, "off": {"wbc": {"friction_adaptation": False}}}),
+    "friction_floor": (
+        ("hardware", "low_friction", "actuator", "nominal"),
+        {"0.5": {}, "0.3": {"wbc": {"friction_min": 0.3}}},
+        ("expert", "expert_wheels", "wbc_only"),
+    ),
     "contact": (("hardware",), {"on": {}, "off": {"wbc": {"ground_offset_max_m": 0.0}}}),
     "delay": (("actuator", "hardware", "nominal"), {"off": {}, "12.5 ms": {"wbc": {"delay_compensation_s": 0.0125}}}),
     "mpc_torque": (

@@ -10,6 +10,21 @@ grips says little about how much more it would take. (Lowering it instead to the
 tangential-to-normal ratio the controller had asked of the sliding wheel was tried: that ratio
 sat at the cone's edge, above the decreased belief, and changed nothing; exploratory.)
 
+**The floor** `mu_min` = 0.5 (before the margin: forces within 0.4): the lowest friction of wet
+rubber (0.45-0.75), of the benchmark's sampled range (`wl_envs.wrappers.mismatch.FRICTION_RANGE`,
+legged_gym's 0.5-1.25) and OCS2's assumed cone (``../shared/REALISM.md``). It was 0.3, and that
+was the ``hardware`` condition's main failure mode: under the actuator delay and the estimate's
+errors a trot bounces, a wheel the schedule has down is in the air for tens of milliseconds, and
+its apparent contact-point speed passes the slip threshold (TrotForward seed 2, true friction
+1.17: three "slips" in 0.6 s, forces held within 0.24 of the normal force, and the robot,
+unable to brake, ended 0.21 m past the goal; against MuJoCo's contacts, 228 of 316 ticks over the
+threshold had the wheel loaded but only 6 truly sliding, exploratory). Raising the floor keeps
+most of what the lowered belief gives under ``hardware`` -- gentler forces, fewer falls: with the
+adaptation off 4 of 6 such seeds fall -- and lets the robot stop: `results/robustness_ablation.md`
+(``friction_floor``, 35 seeds per cell) ``hardware`` survival 74 -> 80 % (expert), 83 -> 89 % (WBC
+alone), 86 -> 86 % (wheel-aware), ``low_friction`` 97 -> 100 % (expert), ``nominal`` unchanged. On
+ground below 0.5 the controllers would keep asking more than it gives: not modelled here.
+
 **Slip** is the tangential velocity of a stance wheel's contact point, which is zero while the
 wheel rolls. It is measured over a sliding window of `window_s`, from the change of the
 estimated configuration over the window (base pose and leg joint angles: their estimates are
@@ -55,7 +70,7 @@ class FrictionEstimate:
         spin_idx: the wheel joints' indices in its velocity vector.
         margin: the fraction of the believed friction the controllers use (`used`).
         decrease: factor on the belief at each detected slip.
-        mu_min: the lowest belief.
+        mu_min: the lowest belief (see the module docstring's floor).
         slip_speed_m_s: contact-point speed that counts as slip [m/s].
         window_s: the slip measurement's window [s].
         slip_time_s: how long a wheel must be over `slip_speed_m_s` to count as slipping [s].
@@ -70,7 +85,7 @@ class FrictionEstimate:
         spin_idx: np.ndarray,
         margin: float = 0.8,
         decrease: float = 0.7,
-        mu_min: float = 0.3,
+        mu_min: float = 0.5,
         slip_speed_m_s: float = 0.4,
         window_s: float = 0.1,
         slip_time_s: float = 0.05,

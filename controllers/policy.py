@@ -84,6 +84,7 @@ class WbcPolicy:
                 self.robot.model,
                 self.wbc.v_wheel,
                 margin=cfg.friction_margin,
+                mu_min=cfg.friction_min,
             )
             if cfg.friction_adaptation
             else None

@@ -95,6 +95,7 @@ class WbcConfig:
             ``friction_margin`` times the friction it believes, which starts at the told one
             (`ControlModel.friction`) and falls when a stance wheel slips
             (`controllers.friction_estimate`); False: the told friction, no margin.
+        friction_min: the lowest friction the policy comes to believe (before the margin).
         torque_decay: factor applied to the last good torques on each failed tick.
         solver: one of `controllers.qp.QP_SOLVERS`.
     """
@@ -124,6 +125,7 @@ class WbcConfig:
     delay_compensation_s: float = 0.0
     friction_adaptation: bool = True
     friction_margin: float = 0.8
+    friction_min: float = 0.5
     torque_decay: float = 0.9
     solver: str = "daqp"
 
