@@ -54,3 +54,25 @@ def test_ground_that_grips_leaves_the_friction_at_the_margin():
 def test_bad_settings_are_refused(bad):
     with pytest.raises(ConfigError, match="FrictionEstimate needs"):
         FrictionEstimate(0.8, 0.0025, None, [], **bad)
+
+
+def test_the_floor_lets_a_bouncing_trot_stop_at_its_goal():
+    # the table's TrotForward hardware episode, seed 2 (true friction 1.17): the bouncing trot's
+    # airborne wheels read as slips; with the belief's floor at 0.3 the forces stay within 0.24 of
+    # the normal force, the robot cannot brake and ends 0.21 m past the goal without falling
+    from baselines.bench.episode import Task, make_env
+    from controllers.expert import ExpertPolicy
+    from controllers.mpc import MpcConfig
+
+    ends = {}
+    for floor in (0.3, 0.5):
+        task = Task("TrotForward", "expert_wheels", "to", "hardware", 2)
+        env, params = make_env(task)
+        assert params["friction"]["mu"] > 1.1
+        policy = ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"), wbc_config=WbcConfig(friction_min=floor))
+        _, _, info = rollout(env, policy, seed=task.env_seed)
+        out = policy.info()
+        assert out["friction_slips"] >= 2 and out["friction_used"] == pytest.approx(0.8 * floor)
+        ends[floor] = info
+    assert not ends[0.3]["fell"] and not ends[0.3]["is_success"]
+    assert ends[0.5]["is_success"]
