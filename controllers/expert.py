@@ -13,6 +13,10 @@ measured contact points (forward kinematics at the measured posture, on the refe
 normals), the base's angular-acceleration target takes its lever arms from them, and the wheel-spin
 targets of the stance wheels follow the MPC's rolling speeds (with their feedback) instead of
 the IK's.
+
+With a `controllers.replanning.ReplanConfig` (off by default) the expert also re-plans its TO from
+the measured state when the base is farther than a threshold from its reference, and tracks the
+new plan from then on (`controllers.replanning`; the simulation is paused while the TO solves).
 """
 
 from __future__ import annotations
@@ -22,11 +26,16 @@ import pinocchio as pin
 
 from controllers.mpc import FeedbackMpc, MpcConfig
 from controllers.policy import WbcPolicy
+from controllers.reference import ControlReference
+from controllers.replanning import ReplanConfig, Replanner, splice
 from controllers.wbc import WbcConfig, WbcTarget
+from planners.ik import JointTrajectory, solve_ik_samples
 from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.indices import WHEEL_JOINT_SLOTS
 from wl_envs.rotations import euler_to_matrix
 from wl_envs.trajectory import Trajectory
+
+_IK_KEYS = ("base_pos", "base_vel", "base_euler", "base_euler_rate", "wheel_pos", "wheel_vel", "contact")
 
 
 class ExpertPolicy(WbcPolicy):
@@ -41,6 +50,7 @@ class ExpertPolicy(WbcPolicy):
         wbc_config: WbcConfig | None = None,
         reference: Trajectory | None = None,
         model: ControlModel | None = None,
+        replan_config: ReplanConfig | None = None,
     ):
         super().__init__(env, wbc_config, reference, model)
         # the MPC believes what the IK and the WBC believe (`self.control_model`)
@@ -49,6 +59,13 @@ class ExpertPolicy(WbcPolicy):
             self.mpc.set_friction(self.friction_estimate.used)
         self.update_every = max(1, round(1.0 / (self.mpc.config.update_rate_hz * self.env.control_dt)))
         self.predictions: list = []  # (t0, x*) of every update, for plots (thesis Fig. 3.3)
+        # re-planning (off by default): the TO re-solved from the measured state when far from the plan
+        self.replanner = (
+            Replanner(self.trajectory, self.env.scenario, self.control_model, replan_config)
+            if replan_config is not None
+            else None
+        )
+        self._initial = (self.trajectory, self.joints, self.reference)
 
     def set_friction(self, mu: float) -> None:
         super().set_friction(mu)
@@ -60,7 +77,36 @@ class ExpertPolicy(WbcPolicy):
         if hasattr(self, "mpc"):
             self.mpc.reset()
             self.predictions = []
+        if getattr(self, "replanner", None) is not None:
+            self.replanner.reset()
+            self._use(*self._initial)
         self._next_update = 0
+
+    def _use(self, trajectory: Trajectory, joints: JointTrajectory, reference: ControlReference) -> None:
+        """Track another reference from now on (the MPC's too)."""
+        self.trajectory, self.joints, self.reference = trajectory, joints, reference
+        self.mpc.reference = reference
+
+    def _replan(self, t: float, x: np.ndarray, points: np.ndarray) -> None:
+        """Re-plan at `t` from the measured state and track the new plan from `t` on (the joints
+        of the IK from `t` on, the old ones before)."""
+        result = self.replanner(t, x[:12], points)
+        if result is None:
+            return
+        trajectory = splice(self.trajectory, result.trajectory, t)
+        later = trajectory.t >= t - 1e-9
+        params, terrain = self.control_model.params, self.env.terrain
+        samples = {k: getattr(trajectory, k)[later] for k in _IK_KEYS}
+        future = solve_ik_samples(trajectory.t[later], samples, params, terrain)
+        old = self.joints
+        joints = JointTrajectory(
+            trajectory.t,
+            np.concatenate([old.q[~later], future.q]),
+            np.concatenate([old.dq[~later], future.dq]),
+            np.concatenate([old.residual[~later], future.residual]),
+        )
+        reference = ControlReference.from_trajectory(trajectory, joints, terrain, params, self.env.control_dt)
+        self._use(trajectory, joints, reference)
 
     def target(self, k: int, q: np.ndarray, v: np.ndarray) -> WbcTarget:
         ref = self.reference.target(k)
@@ -75,6 +121,11 @@ class ExpertPolicy(WbcPolicy):
         # (the pd teacher calls every eighth: the MPC then still updates at its rate on average)
         if mpc.plan is None or k >= self._next_update:
             self._next_update = (k // self.update_every + 1) * self.update_every
+            if self.replanner is not None:
+                points = self.robot.wheel_centres(q) - mpc.wheel_radius * self.reference.normal[i]
+                if self.replanner.due(t, float(np.linalg.norm(x[0:2] - self.reference.base_pos[i, 0:2]))):
+                    self._replan(t, x, points)
+                    ref = self.reference.target(k)
             if mpc.update(t, x):
                 self.predictions.append((t, mpc.plan.x.copy()))
         plan = mpc.plan
@@ -134,4 +185,12 @@ class ExpertPolicy(WbcPolicy):
                 "mpc_iterations_median": float(np.median(st.iterations)) if st.iterations else float("nan"),
             }
         )
+        if self.replanner is not None:
+            out.update(self.replanner.info())
         return out
+
+
+def replanning_expert(env) -> ExpertPolicy:
+    """The wheel-aware expert that re-plans its TO when far from it (`ReplanConfig`'s defaults):
+    ``wl-bench --controllers expert_replan=controllers.expert:replanning_expert``."""
+    return ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"), replan_config=ReplanConfig())

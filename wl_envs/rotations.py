@@ -90,6 +90,19 @@ def euler_rate_to_angular_velocity(euler: np.ndarray, euler_rate: np.ndarray) ->
     return np.stack([wx, wy, wz], axis=-1)
 
 
+def angular_velocity_to_euler_rate(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """The Euler-angle rates [rad/s] of a world-frame angular velocity `omega` [rad/s] (the
+    inverse of `euler_rate_to_angular_velocity`; singular at pitch = +-pi/2)."""
+    e = np.asarray(euler, dtype=float)
+    w = np.asarray(omega, dtype=float)
+    cp, sp = np.cos(e[..., 1]), np.sin(e[..., 1])
+    cy, sy = np.cos(e[..., 2]), np.sin(e[..., 2])
+    droll = (cy * w[..., 0] + sy * w[..., 1]) / cp
+    dpitch = -sy * w[..., 0] + cy * w[..., 1]
+    dyaw = w[..., 2] + sp * droll
+    return np.stack([droll, dpitch, dyaw], axis=-1)
+
+
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Angles wrapped to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi

@@ -2,7 +2,11 @@
 `CONSTRAINTS` (the one registry: `planners.to.formulation.ALL_CONSTRAINTS` is its keys).
 
 Each function receives the `NlpFormulation` (the variables, their splines and the problem's
-parameters) and adds its rows with ``nlp.add(family, expr, lb, ub)``. `TOConfig.constraints`
+parameters) and adds its rows with ``nlp.add(family, expr, lb, ub, time)``: `time` [s] is when
+the motion the rows constrain is (a number, or an expression of the phase durations), so that a
+re-plan can release the rows of the past (`NlpFormulation.row_times`): the time of the point they
+constrain, or for the rows at a contact polynomial's middle, which stand for its interior, the
+polynomial's end. `TOConfig.constraints`
 lists the active ones, so a family is added or switched off in one place, and a new family is
 one function and one registry entry. Contact frame of a wheel (non-steerable): normal n of the terrain, lateral axis
 l = n x d / |n x d| with d = (cos yaw, sin yaw, 0) the base's heading, rolling direction t = l x n.
@@ -59,13 +63,14 @@ def contact_frame(nlp: NlpFormulation, i: int, j: int, fraction: float, time, x,
 
 
 def _contact_midpoints(nlp: NlpFormulation, i: int) -> Iterator[tuple]:
-    """(phase j, time, contact point, velocity) at the middle of each contact polynomial."""
+    """(phase j, time, phase fraction, contact point, velocity, the polynomial's end time) at the
+    middle of each contact polynomial."""
     P, V = nlp.motion[i]
     for poly in nlp.motion_polys(i):
         if nlp.wheels[i].contact[poly.phase]:
             k, d = poly.node, poly.duration
             p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, 0.5 * d)
-            yield poly.phase, poly.start + 0.5 * d, 0.5 * (poly.f0 + poly.f1), p, v
+            yield poly.phase, poly.start + 0.5 * d, 0.5 * (poly.f0 + poly.f1), p, v, poly.end
 
 
 def dynamics(nlp: NlpFormulation) -> None:
@@ -88,7 +93,7 @@ def dynamics(nlp: NlpFormulation) -> None:
         inertia_W = R @ inertia_B @ R.T
         linear = m * acc - total_f - m * GRAVITY_W
         angular = inertia_W @ domega + ca.cross(omega, inertia_W @ omega) - total_tau
-        nlp.add("dynamics", ca.vertcat(linear / scale, angular / (0.3 * scale)), 0.0, 0.0)
+        nlp.add("dynamics", ca.vertcat(linear / scale, angular / (0.3 * scale)), 0.0, 0.0, t)
 
 
 def base_continuity(nlp: NlpFormulation) -> None:
@@ -101,7 +106,7 @@ def base_continuity(nlp: NlpFormulation) -> None:
         for X, D in ((P, V), (E, R)):
             _, _, left = hermite(X[k - 1], D[k - 1], X[k], D[k], dt, dt)
             _, _, right = hermite(X[k], D[k], X[k + 1], D[k + 1], dt, 0.0)
-            nlp.add("base_continuity", (left - right) * dt * dt, 0.0, 0.0)
+            nlp.add("base_continuity", (left - right) * dt * dt, 0.0, 0.0, k * dt)
 
 
 def kinematic_range(nlp: NlpFormulation) -> None:
@@ -120,8 +125,10 @@ def kinematic_range(nlp: NlpFormulation) -> None:
             for f in fractions:
                 p, _, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
                 frac = poly.f0 + f * (poly.f1 - poly.f0)
-                pos, eul = nlp.base_pose_at(poly.start + f * d, nlp.time_window(i, poly.phase, frac, frac))
-                nlp.add("kinematic_range", rotation_matrix(eul).T @ (p - pos) - nlp.nominal_contact_B[i], low, high)
+                time = poly.start + f * d
+                pos, eul = nlp.base_pose_at(time, nlp.time_window(i, poly.phase, frac, frac))
+                rel = rotation_matrix(eul).T @ (p - pos) - nlp.nominal_contact_B[i]
+                nlp.add("kinematic_range", rel, low, high, time)
 
 
 def terrain(nlp: NlpFormulation) -> None:
@@ -130,12 +137,12 @@ def terrain(nlp: NlpFormulation) -> None:
     h = nlp.terrain.height_smooth
     for i in range(len(LEGS)):
         P, V = nlp.motion[i]
-        for _, node, _, _, _ in contact_nodes(nlp, i):
+        for _, node, _, time, _ in contact_nodes(nlp, i):
             p, v = P[node], V[node]
             _, (gx, gy) = nlp.normal_at(p[0], p[1])
-            nlp.add("terrain", ca.vertcat(p[2] - h(p[0], p[1]), v[2] - gx * v[0] - gy * v[1]), 0.0, 0.0)
-        for _, _, _, p, _ in _contact_midpoints(nlp, i):
-            nlp.add("terrain", p[2] - h(p[0], p[1]), 0.0, 0.0)
+            nlp.add("terrain", ca.vertcat(p[2] - h(p[0], p[1]), v[2] - gx * v[0] - gy * v[1]), 0.0, 0.0, time)
+        for _, _, _, p, _, end in _contact_midpoints(nlp, i):  # they hold the polynomial's interior
+            nlp.add("terrain", p[2] - h(p[0], p[1]), 0.0, 0.0, end)
 
 
 def rolling(nlp: NlpFormulation) -> None:
@@ -144,25 +151,25 @@ def rolling(nlp: NlpFormulation) -> None:
         P, V = nlp.motion[i]
         for j, node, _, time, frac in contact_nodes(nlp, i):
             _, lateral, _ = contact_frame(nlp, i, j, frac, time, P[node][0], P[node][1])
-            nlp.add("rolling", ca.dot(V[node], lateral), 0.0, 0.0)
-        for j, time, frac, p, v in _contact_midpoints(nlp, i):
+            nlp.add("rolling", ca.dot(V[node], lateral), 0.0, 0.0, time)
+        for j, time, frac, p, v, end in _contact_midpoints(nlp, i):
             _, lateral, _ = contact_frame(nlp, i, j, frac, time, p[0], p[1])
-            nlp.add("rolling", ca.dot(v, lateral), 0.0, 0.0)
+            nlp.add("rolling", ca.dot(v, lateral), 0.0, 0.0, end)
 
 
 def _force_rows(nlp: NlpFormulation) -> Iterator[tuple]:
-    """Per force node: (force [N], normal, lateral, rolling direction)."""
+    """Per force node: (force [N], normal, lateral, rolling direction, time)."""
     for i in range(len(LEGS)):
         P, F = nlp.motion[i][0], nlp.force[i][0]
         for j, node, fnode, time, frac in contact_nodes(nlp, i):
             n, lateral, roll = contact_frame(nlp, i, j, frac, time, P[node][0], P[node][1])
-            yield F[fnode], n, lateral, roll
+            yield F[fnode], n, lateral, roll, time
 
 
 def unilateral(nlp: NlpFormulation) -> None:
     """In contact: the normal force pushes (2.9)."""
-    for f, n, _, _ in _force_rows(nlp):
-        nlp.add("unilateral", ca.dot(f, n) / nlp.f_scale, 0.0, np.inf)
+    for f, n, _, _, time in _force_rows(nlp):
+        nlp.add("unilateral", ca.dot(f, n) / nlp.f_scale, 0.0, np.inf, time)
 
 
 def friction(nlp: NlpFormulation) -> None:
@@ -178,16 +185,16 @@ def friction(nlp: NlpFormulation) -> None:
     apothem = nlp.mu * np.cos(np.pi / FRICTION_FACETS)
     angles = np.pi * np.arange(half) / half
     directions = np.round(np.stack([np.cos(angles), np.sin(angles)], -1), 15)  # exact zeros on the axes
-    for f, n, lateral, roll in _force_rows(nlp):
+    for f, n, lateral, roll, time in _force_rows(nlp):
         fn, ft, fl = ca.dot(f, n), ca.dot(f, roll), ca.dot(f, lateral)
         rows = [apothem * fn + sign * (c * ft + s * fl) for c, s in directions for sign in (-1.0, 1.0)]
-        nlp.add("friction", ca.vertcat(*rows) / nlp.f_scale, 0.0, np.inf)
+        nlp.add("friction", ca.vertcat(*rows) / nlp.f_scale, 0.0, np.inf, time)
 
 
 def traction(nlp: NlpFormulation) -> None:
     """In contact: the rolling-direction force within what the wheel torque can give (tau / r)."""
-    for f, _, _, roll in _force_rows(nlp):
-        nlp.add("traction", ca.dot(f, roll) / nlp.f_max, -1.0, 1.0)
+    for f, _, _, roll, time in _force_rows(nlp):
+        nlp.add("traction", ca.dot(f, roll) / nlp.f_max, -1.0, 1.0, time)
 
 
 def hip_torque(nlp: NlpFormulation) -> None:
@@ -206,7 +213,7 @@ def hip_torque(nlp: NlpFormulation) -> None:
             f = F[fnode]
             tau_haa = ca.dot(R[:, 0], ca.cross(P[node] - (pos + R @ haa_B), f))
             tau_hfe = ca.dot(R[:, 1], ca.cross(P[node] - (pos + R @ hfe_B), f))
-            nlp.add("hip_torque", ca.vertcat(tau_haa, tau_hfe) / limit, -1.0, 1.0)
+            nlp.add("hip_torque", ca.vertcat(tau_haa, tau_hfe) / limit, -1.0, 1.0, time)
 
 
 def swing_clearance(nlp: NlpFormulation) -> None:
@@ -214,7 +221,7 @@ def swing_clearance(nlp: NlpFormulation) -> None:
     c, h = nlp.config.swing_clearance, nlp.terrain.height_smooth
     for i in range(len(LEGS)):
         P, node = nlp.motion[i][0], 0
-        for n, contact in zip(nlp.wheels[i].n_polys, nlp.wheels[i].contact, strict=True):
+        for j, (n, contact) in enumerate(zip(nlp.wheels[i].n_polys, nlp.wheels[i].contact, strict=True)):
             if not contact:
                 lift, mid, land = P[node], P[node + n // 2], P[node + n]
                 nlp.add(
@@ -222,6 +229,7 @@ def swing_clearance(nlp: NlpFormulation) -> None:
                     ca.vertcat(mid[2] - lift[2], mid[2] - land[2], mid[2] - h(mid[0], mid[1])),
                     c,
                     np.inf,
+                    nlp.phase_starts[i][j],
                 )
             node += n
 
@@ -265,7 +273,8 @@ def wheel_clearance(nlp: NlpFormulation) -> None:
                 k, d = poly.node, poly.duration
                 p, _, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
                 frac = poly.f0 + f * (poly.f1 - poly.f0)
-                yaw = nlp.base_pose_at(poly.start + f * d, nlp.time_window(i, poly.phase, frac, frac))[1][2]
+                time = poly.start + f * d
+                yaw = nlp.base_pose_at(time, nlp.time_window(i, poly.phase, frac, frac))[1][2]
                 heading = ca.vertcat(ca.cos(yaw), ca.sin(yaw))
                 rows = []
                 for a in angles:
@@ -273,13 +282,12 @@ def wheel_clearance(nlp: NlpFormulation) -> None:
                     at = p[:2] + reach * heading
                     margin = dz if a != 0 else 0.0
                     rows.append(p[2] + r * (1 - np.cos(a)) - h(at[0], at[1]) - margin)
-                nlp.add("wheel_clearance", ca.vertcat(*rows), 0.0, np.inf)
+                nlp.add("wheel_clearance", ca.vertcat(*rows), 0.0, np.inf, time)
 
 
 def joint_speed_terms(nlp: NlpFormulation) -> list:
     """Per point of the `joint_speed` family (see there): (leg rates (HAA, HFE, KFE) [rad/s], the
-    wheel's rolling speed [m/s]) as casadi expressions, built once per NLP (the `joint_rate` cost
-    shares them)."""
+    wheel's rolling speed [m/s], the point's time [s]) as casadi expressions, built once per NLP."""
     if "joint_speed_terms" in nlp.cache:
         return nlp.cache["joint_speed_terms"]
     robot, out = nlp.robot, []
@@ -316,7 +324,7 @@ def joint_speed_terms(nlp: NlpFormulation) -> list:
                     rolling = ca.dot(v, roll)
                 else:
                     rolling = ca.dot(vel, ca.vertcat(ca.cos(eul[2]), ca.sin(eul[2]), 0))
-                out.append((rates, rolling))
+                out.append((rates, rolling, time))
     nlp.cache["joint_speed_terms"] = out
     return out
 
@@ -341,9 +349,9 @@ def joint_speed(nlp: NlpFormulation) -> None:
     fraction = nlp.config.joint_speed_fraction
     leg_limit = fraction * robot.joint_velocity_limit
     roll_limit = fraction * robot.wheel_velocity_limit * robot.wheel_radius
-    for rates, rolling in joint_speed_terms(nlp):
-        nlp.add("joint_speed", rates / leg_limit, -1.0, 1.0)
-        nlp.add("joint_speed", rolling / roll_limit, -1.0, 1.0)
+    for rates, rolling, time in joint_speed_terms(nlp):
+        nlp.add("joint_speed", rates / leg_limit, -1.0, 1.0, time)
+        nlp.add("joint_speed", rolling / roll_limit, -1.0, 1.0, time)
 
 
 ConstraintFamily = Callable[["NlpFormulation"], None]

@@ -211,11 +211,13 @@ def _hip_torque(sample: dict, R: np.ndarray, robot, limit: float) -> float:
     return worst_tau
 
 
-def feasibility_report(result, dt: float = 0.01) -> dict[str, float]:
-    """`check` of a `TOResult` on a grid of step `dt` [s] (0.01 s by default)."""
+def feasibility_report(result, dt: float = 0.01, t0: float = 0.0, start=None) -> dict[str, float]:
+    """`check` of a `TOResult` on a grid of step `dt` [s] (0.01 s by default) from `t0` [s] to
+    its end; `start` ((x, y, z), (roll, pitch, yaw)): the base pose expected at `t0` (default: the
+    scenario's start pose)."""
     nlp = result.nlp
-    n = max(1, round(nlp.T / dt))
-    times = np.linspace(0.0, nlp.T, n + 1)
+    n = max(1, round((nlp.T - t0) / dt))
+    times = np.linspace(t0, nlp.T, n + 1)
     sample = result.sample(times)
     sample["t"] = times
     scenario = nlp.scenario
@@ -226,7 +228,7 @@ def feasibility_report(result, dt: float = 0.01) -> dict[str, float]:
         nlp.mass,
         nlp.inertia,
         nlp.mu,
-        scenario.start_pose(nlp.robot),
+        scenario.start_pose(nlp.robot) if start is None else start,
         scenario.goal_pose(nlp.robot),
         (nlp.config.box_low, nlp.config.box_high),
         nlp.config.hip_torque_fraction * nlp.robot.leg_torque_limit if "hip_torque" in nlp.config.constraints else None,

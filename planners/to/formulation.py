@@ -21,6 +21,7 @@ Forces are scaled by m g / 4 inside the decision vector.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar, NamedTuple
@@ -272,6 +273,9 @@ class NlpFormulation:
         self.cache: dict = {}  # expressions shared by constraint families (contact frames)
         self._omega_fn = None
         self._rows: list[tuple[ca.SX, np.ndarray, np.ndarray, str]] = []
+        self._row_times: list[tuple[object, int]] = []
+        self._row_time_fn: ca.Function | None = None
+        self._graph_hash: str | None = None
         self._cost = 0
         self._build_variables(guess)
         for name in config.constraints:
@@ -390,6 +394,15 @@ class NlpFormulation:
                 [self.f_scale * r for r in L.rows(f"{leg}_dforce")],
             )
         )
+
+    @property
+    def graph_hash(self) -> str:
+        """SHA-256 of the serialized expression graph of (f, g): equal for the NLPs of one
+        structure, whatever their bounds (computed once)."""
+        if self._graph_hash is None:
+            graph = ca.Function("nlp", [self.w], [self.f, self.g]).serialize()
+            self._graph_hash = hashlib.sha256(graph.encode()).hexdigest()
+        return self._graph_hash
 
     @property
     def goal_indices(self) -> np.ndarray:
@@ -585,8 +598,11 @@ class NlpFormulation:
             self._omega_fn = ca.Function("omega", [th, dth, ddth], [omega, ca.jtimes(omega, th, dth) + E @ ddth])
         return self._omega_fn(eul, erate, eacc)
 
-    def add(self, family: str, expr, lb, ub) -> None:
-        """Register constraint rows lb <= expr <= ub of one family."""
+    def add(self, family: str, expr, lb, ub, time=None) -> None:
+        """Register constraint rows lb <= expr <= ub of one family; `time` [s] is when the
+        motion they constrain is (a number or an expression of the switch times: the point's
+        time, or the end of the interval a row stands for; None: the whole motion), for
+        `row_times`."""
         expr = ca.vec(ca.SX(expr)) if not isinstance(expr, ca.SX) else ca.vec(expr)
         n = expr.numel()
         self._rows.append(
@@ -597,6 +613,18 @@ class NlpFormulation:
                 family,
             )
         )
+        self._row_times.append((np.nan if time is None else time, n))
+
+    def row_times(self, w: np.ndarray) -> np.ndarray:
+        """Shape (n_constraints,): when the motion each constraint row constrains is [s] (see
+        `add`), at the decision vector `w` (the switch times move the rows of the wheels'
+        phases); NaN for rows about the whole motion. A re-plan from time t releases the rows
+        before t (`planners.replan`). Kept beside the NLP: its expression graph is unchanged."""
+        if self._row_time_fn is None:
+            expanded = [ca.repmat(ca.SX(t), n, 1) for t, n in self._row_times]
+            times = ca.vertcat(*expanded) if expanded else ca.SX(0, 1)
+            self._row_time_fn = ca.Function("row_times", [self.w], [times])
+        return np.asarray(self._row_time_fn(np.asarray(w, float))).ravel()
 
     # -- sampling ----------------------------------------------------------------------------------
     def _sampler(self) -> ca.Function:

@@ -111,8 +111,7 @@ def _solver(nlp: NlpFormulation, options: dict) -> ca.Function:
     scenarios of one family (gait, terrain, duration) share one expression graph: its serialized
     form keys a small in-process cache, which saves nlpsol's setup (~13 s for a trot) on each
     solve after the first (dataset generation, benchmarks)."""
-    graph = ca.Function("nlp", [nlp.w], [nlp.f, nlp.g]).serialize()
-    key = hashlib.sha256((graph + repr(sorted(options.items()))).encode()).hexdigest()
+    key = hashlib.sha256((nlp.graph_hash + repr(sorted(options.items()))).encode()).hexdigest()
     if key not in _SOLVERS:
         if len(_SOLVERS) >= _SOLVER_CACHE_SIZE:
             _SOLVERS.pop(next(iter(_SOLVERS)))
