@@ -51,6 +51,10 @@ def _softplus(u, w, xp):
     return w * ca.log(1 + ca.exp(u / w))
 
 
+FEATURE_MATERIAL = "terrain_feature"
+"""The material of the geoms a scenario is about (a stair, the platform past a gap): visible in
+renders."""
+
 @dataclass(frozen=True)
 class Terrain:
     """Base class. Subclasses define the geometry; see the module docstring for the contract.
@@ -135,6 +139,19 @@ class Terrain:
             )
             material = spec.add_material(name="terrain", texrepeat=[2, 2], texuniform=True)
             material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "terrain_grid"
+            # what the robot must step, jump or climb over, in a colour the grey ground does not
+            # have (the same grey made a stair's riser a thin line and a gap a black stripe)
+            spec.add_texture(
+                name="feature_grid",
+                type=mujoco.mjtTexture.mjTEXTURE_2D,
+                builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                width=256,
+                height=256,
+                rgb1=[0.80, 0.62, 0.36],
+                rgb2=[0.70, 0.53, 0.30],
+            )
+            feature = spec.add_material(name=FEATURE_MATERIAL, texrepeat=[2, 2], texuniform=True)
+            feature.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "feature_grid"
         self._add_geoms(spec)
 
     def _add_geoms(self, spec: mujoco.MjSpec) -> None:
@@ -149,8 +166,7 @@ class Terrain:
             friction=[self.friction, 0.005, 0.0001],
             condim=3,
             solref=[0.005, 1.0],
-            material="terrain",
-            **kwargs,
+            **({"material": "terrain"} | kwargs),
         )
 
     def describe(self) -> dict:
@@ -222,7 +238,13 @@ class GapTerrain(Terrain):
         return -self.depth * inside + 0 * y
 
     def _add_geoms(self, spec):
-        self._geom(spec, name="gap_floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, -self.depth])
+        self._geom(
+            spec,
+            name="gap_floor",
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[0, 0, 0.05],
+            pos=[0, 0, -self.depth],
+        )
         t = self.depth / 2
         left = (self.gap_start - (-_FAR)) / 2
         right = (_FAR - self.gap_end) / 2
@@ -239,6 +261,7 @@ class GapTerrain(Terrain):
             type=mujoco.mjtGeom.mjGEOM_BOX,
             size=[right, _FAR, t],
             pos=[self.gap_end + right, 0, -t],
+            material=FEATURE_MATERIAL,
         )
 
 
@@ -279,6 +302,7 @@ class StepTerrain(Terrain):
             type=mujoco.mjtGeom.mjGEOM_BOX,
             size=[_FAR / 2, _FAR, abs(h)],
             pos=[self.step_x + _FAR / 2, 0, h],
+            material=FEATURE_MATERIAL,
         )
 
 
