@@ -55,6 +55,22 @@ FEATURE_MATERIAL = "terrain_feature"
 """The material of the geoms a scenario is about (a stair, the platform past a gap): visible in
 renders."""
 
+
+def _checker_material(spec: mujoco.MjSpec, name: str, rgb1, rgb2) -> None:
+    """A material `name` of a 256 px checker texture of colours `rgb1`, `rgb2` (0-1), repeated
+    twice per metre in world units."""
+    spec.add_texture(
+        name=f"{name}_grid",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        width=256,
+        height=256,
+        rgb1=list(rgb1),
+        rgb2=list(rgb2),
+    )
+    material = spec.add_material(name=name, texrepeat=[2, 2], texuniform=True)
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"{name}_grid"
+
 @dataclass(frozen=True)
 class Terrain:
     """Base class. Subclasses define the geometry; see the module docstring for the contract.
@@ -128,30 +144,10 @@ class Terrain:
     def add_to_spec(self, spec: mujoco.MjSpec) -> None:
         """Add the terrain's geoms (and their material) to `spec`'s world body."""
         if spec.material("terrain") is None:
-            spec.add_texture(
-                name="terrain_grid",
-                type=mujoco.mjtTexture.mjTEXTURE_2D,
-                builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                width=256,
-                height=256,
-                rgb1=[0.42, 0.45, 0.48],
-                rgb2=[0.32, 0.35, 0.38],
-            )
-            material = spec.add_material(name="terrain", texrepeat=[2, 2], texuniform=True)
-            material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "terrain_grid"
+            _checker_material(spec, "terrain", [0.42, 0.45, 0.48], [0.32, 0.35, 0.38])
             # what the robot must step, jump or climb over, in a colour the grey ground does not
             # have (the same grey made a stair's riser a thin line and a gap a black stripe)
-            spec.add_texture(
-                name="feature_grid",
-                type=mujoco.mjtTexture.mjTEXTURE_2D,
-                builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                width=256,
-                height=256,
-                rgb1=[0.80, 0.62, 0.36],
-                rgb2=[0.70, 0.53, 0.30],
-            )
-            feature = spec.add_material(name=FEATURE_MATERIAL, texrepeat=[2, 2], texuniform=True)
-            feature.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "feature_grid"
+            _checker_material(spec, FEATURE_MATERIAL, [0.80, 0.62, 0.36], [0.70, 0.53, 0.30])
         self._add_geoms(spec)
 
     def _add_geoms(self, spec: mujoco.MjSpec) -> None:
