@@ -112,9 +112,19 @@ def kinematic_reference(scenario: Scenario, params: RobotParams) -> Trajectory:
             ground[k0 : k1 + 1, i] = h0 + (h1 - h0) * blend  # the base follows the support, not the bump
     wheel_pos = np.concatenate([wxy, wz[..., None]], axis=-1)
 
-    base_pos = np.column_stack([xy, ground.mean(axis=1) + params.nominal_base_height])
+    start_pos, start_euler = scenario.start_pose(params)
+    goal_pos, goal_euler = scenario.goal_pose(params)
+    base_z = ground.mean(axis=1) + params.nominal_base_height
     wheelbase = 2 * params.nominal_wheel_centre_B("LF")[0]
     pitch = -np.arctan2(ground[:, :2].mean(axis=1) - ground[:, 2:].mean(axis=1), wheelbase)
+    # where the ground under the wheels is not level at the start or the goal (a rough surface,
+    # a ramp's end), the height and pitch blend from the scenario's start pose to its goal pose
+    # (zero offsets on level ground: nothing changes there)
+    s = 3 * (t / t[-1]) ** 2 - 2 * (t / t[-1]) ** 3
+    for series, start, goal in ((base_z, start_pos[2], goal_pos[2]), (pitch, start_euler[1], goal_euler[1])):
+        d0, d1 = start - series[0], goal - series[-1]
+        series += d0 + (d1 - d0) * s
+    base_pos = np.column_stack([xy, base_z])
     base_euler = np.column_stack([np.zeros(n), pitch, yaw])
 
     def rate(x):
@@ -127,8 +137,6 @@ def kinematic_reference(scenario: Scenario, params: RobotParams) -> Trajectory:
     n_contact = np.maximum(contact.sum(axis=1, keepdims=True), 1)
     wheel_force = np.where(contact[..., None], total[:, None, :] / n_contact[..., None], 0.0)
 
-    start_pos, start_euler = scenario.start_pose(params)
-    goal_pos, goal_euler = scenario.goal_pose(params)
     meta = {
         "scenario": scenario.name,
         "terrain": terrain.describe(),

@@ -51,6 +51,30 @@ def _softplus(u, w, xp):
     return w * ca.log(1 + ca.exp(u / w))
 
 
+def _smooth_step(s, xp):
+    """0 for s <= 0, 1 for s >= 1, smooth (every derivative continuous) between: the classic
+    ``g(s) / (g(s) + g(1 - s))`` with ``g(s) = exp(-1 / s)``, exactly 0 and 1 outside (0, 1)."""
+
+    def g(u):
+        return xp.exp(-1.0 / xp.fmax(u, 1e-3))  # exp(-1000) is 0.0 in double precision
+
+    a, b = g(s), g(1 - s)
+    return a / (a + b)
+
+
+def _kink(u, w, change, xp):
+    """A kink of the slope by `change` at u = 0, rounded over `w` and never below the sharp kink
+    ``change * max(0, u)``: a valley (change > 0) is the softplus (above it by at most
+    ``change w ln 2``); a ridge (change < 0) takes ``w sech(u / w)`` off the softplus, which
+    exceeds the softplus's own excess ``w log(1 + exp(-|u| / w))`` everywhere (above the sharp
+    ridge by at most ``0.414 |change| w``, at |u| = 0.46 w). Both tend to the sharp kink as ``w e^(-|u|/w)``."""
+    if change >= 0:
+        return change * _softplus(u, w, xp)
+    z = u / w
+    z = xp.fmin(xp.fmax(z, -300.0), 300.0)  # cosh stays finite (sech there is below 1e-130)
+    return change * (_softplus(u, w, xp) - w / xp.cosh(z))
+
+
 FEATURE_MATERIAL = "terrain_feature"
 """The material of the geoms a scenario is about (a stair, the platform past a gap): visible in
 renders."""
@@ -70,6 +94,7 @@ def _checker_material(spec: mujoco.MjSpec, name: str, rgb1, rgb2) -> None:
     )
     material = spec.add_material(name=name, texrepeat=[2, 2], texuniform=True)
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"{name}_grid"
+
 
 @dataclass(frozen=True)
 class Terrain:
@@ -305,11 +330,22 @@ class StepTerrain(Terrain):
 @dataclass(frozen=True)
 class SlopeTerrain(Terrain):
     """Flat until x = slope_start, a ramp of angle `angle` [rad] over the horizontal length
-    `slope_length`, then a plateau."""
+    `slope_length`, then a plateau: up for angle > 0, down for angle < 0 (the plateau lies
+    `rise` = slope_length tan(angle) [m] above the start's level).
+
+    The planner's kinks are rounded over `edge_width` = 0.08 m, four times a step's: with 0.02 m
+    the TO of a drive up a 0.25 rad ramp had not converged after 414 iterations (112 s), with
+    0.08 m it converged in 17 (3.3 s solve; exploratory). The rounded surface never lies below the
+    simulated one (`_kink`): a softplus, which rounds a ridge from below (by ``edge_width ln 2
+    tan(angle)``, 11 mm at 0.2 rad), let a trot's swinging wheels pass 8 mm into the ridge of a
+    descent (the fine grid's ``wheel_clearance``). It lies above the simulated surface by at most
+    ``edge_width ln 2 tan(angle)`` in a valley and ``0.414 edge_width tan(angle)`` on a ridge
+    (11 and 7 mm at 0.2 rad)."""
 
     slope_start: float = 1.0
     slope_length: float = 1.5
     angle: float = 0.15
+    edge_width: float = 0.08
     kind: ClassVar[str] = "slope"
 
     def __post_init__(self):
@@ -340,17 +376,20 @@ class SlopeTerrain(Terrain):
 
     def height_smooth(self, x, y):
         xp = _xp(x, y)
-        w, x0 = self.edge_width, self.slope_start
-        ramp = _softplus(x - x0, w, xp) - _softplus(x - x0 - self.slope_length, w, xp)
-        return math.tan(self.angle) * ramp + 0 * y
+        w, x0, t = self.edge_width, self.slope_start, math.tan(self.angle)
+        return _kink(x - x0, w, t, xp) + _kink(x - x0 - self.slope_length, w, -t, xp) + 0 * y
 
     def _add_geoms(self, spec):
-        self._geom(spec, name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05])
+        # the lower level is a plane, the higher one a box: the plateau past an ascent, or the
+        # platform before a descent (a plane at z = 0 would cover a descending ramp)
+        rise, top = self.rise, self.slope_start + self.slope_length
+        self._geom(spec, name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, min(0.0, rise)])
         a, thick = self.angle, 0.1
         half_len = self.slope_length / math.cos(a) / 2
-        # centre of the top face, then move down along the box's own z by half its thickness
+        # the box's own z is the ramp's normal (-sin a, 0, cos a): the top face's centre lies at
+        # (middle of the ramp, rise / 2), the box's centre half a thickness below it along that normal
         cx = self.slope_start + self.slope_length / 2 + math.sin(a) * thick / 2
-        cz = self.rise / 2 - math.cos(a) * thick / 2
+        cz = rise / 2 - math.cos(a) * thick / 2
         self._geom(
             spec,
             name="ramp",
@@ -358,14 +397,16 @@ class SlopeTerrain(Terrain):
             size=[half_len, _FAR, thick / 2],
             pos=[cx, 0, cz],
             quat=[math.cos(-a / 2), 0, math.sin(-a / 2), 0],
+            material=FEATURE_MATERIAL,
         )
-        top = self.slope_start + self.slope_length
+        x_high = top + _FAR / 2 if rise > 0 else self.slope_start - _FAR / 2
         self._geom(
             spec,
-            name="plateau",
+            name="plateau" if rise > 0 else "platform",
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[_FAR / 2, _FAR, abs(self.rise) / 2],
-            pos=[top + _FAR / 2, 0, self.rise / 2],
+            size=[_FAR / 2, _FAR, abs(rise) / 2],
+            pos=[x_high, 0, min(0.0, rise) + abs(rise) / 2],
+            material=FEATURE_MATERIAL if rise > 0 else "terrain",
         )
 
 
@@ -375,7 +416,9 @@ class RoughTerrain(Terrain):
 
     The surface is a sum of `n_waves` plane waves with random directions, wavelengths in
     `wavelength` [m] and phases drawn from `seed`, scaled so that its standard deviation is
-    `amplitude` [m], faded to zero within 0.5 m of the start (so the robot starts on level ground).
+    `amplitude` [m], and faded: exactly zero within `flat_radius` [m] of the start (the robot
+    stands on level ground: its wheels lie within 0.51 m of the base), full beyond `fade_radius`,
+    a smooth (C-infinity) blend between (`_smooth_step`).
     The planner's `height_smooth` *is* that analytic surface; MuJoCo collides with its samples on
     a grid of spacing `resolution` [m] over `extent` = (x_min, x_max, y_min, y_max), linearly
     interpolated on triangles, which `height` reproduces exactly (the difference between the
@@ -390,6 +433,8 @@ class RoughTerrain(Terrain):
     n_waves: int = 12
     resolution: float = 0.02
     extent: tuple[float, float, float, float] = (-2.0, 6.0, -2.0, 2.0)
+    flat_radius: float = 0.55
+    fade_radius: float = 1.0
     kind: ClassVar[str] = "rough"
     _waves: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -400,6 +445,10 @@ class RoughTerrain(Terrain):
         x0, x1, y0, y1 = self.extent
         if not (x0 < 0 < x1 and y0 < 0 < y1):
             raise ConfigError(f"rough extent must contain the origin, got {self.extent!r}")
+        if not (0 <= self.flat_radius < self.fade_radius):
+            raise ConfigError(
+                f"rough terrain needs 0 <= flat_radius < fade_radius, got {self.flat_radius!r}, {self.fade_radius!r}"
+            )
         rng = np.random.default_rng(self.seed)
         k = 2 * np.pi / rng.uniform(*self.wavelength, self.n_waves)
         heading = rng.uniform(0, 2 * np.pi, self.n_waves)
@@ -414,9 +463,8 @@ class RoughTerrain(Terrain):
         h = 0
         for kx, ky, phase, a in self._waves:
             h = h + a * xp.sin(kx * x + ky * y + phase)
-        r2 = x * x + y * y
-        fade = 1 - xp.exp(-r2 / 0.25**2)
-        return h * fade
+        r0, r1 = self.flat_radius**2, self.fade_radius**2
+        return h * _smooth_step((x * x + y * y - r0) / (r1 - r0), xp)
 
     def grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(xs, ys, heights[ny, nx]) of the MuJoCo heightfield's nodes."""
