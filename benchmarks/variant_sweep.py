@@ -19,7 +19,12 @@ success over the variants (and over the planned ones), and the median build, sol
 iteration counts.
 
 Run: ``python benchmarks/variant_sweep.py [--variants 56] [--seed 0] [--workers 2]
-[--runs runs/variant_sweep] [--out results]``. About 1.5 min per variant on one core.
+[--runs runs/variant_sweep] [--out results] [--scenarios A,B] [--name variant_sweep]``. About 1.5 min
+per variant on one core. The committed ``results/variant_sweep.md`` was drawn over the seven
+scenarios registered then (``--scenarios TrotForward,TrotCurve,PaceForward,OverlapWalkCurve,Gap,Stairs,Drive``
+draws it again); ``results/variant_sweep_terrains.md`` over the slope and rough scenarios
+(``--scenarios Slope,SlopeTrot,Rough --variants 24 --runs runs/variant_sweep_terrains --name
+variant_sweep_terrains``).
 """
 
 from __future__ import annotations
@@ -38,10 +43,11 @@ from wl_envs.files import atomic_write
 from wl_envs.scenarios import PARAMETER_RANGES, SCENARIOS
 
 
-def draw_variants(n: int, seed: int) -> list[dict]:
-    """`n` variants ``{"index", "scenario", "params"}``: scenarios in turn, parameters uniform."""
+def draw_variants(n: int, seed: int, names: list[str] | None = None) -> list[dict]:
+    """`n` variants ``{"index", "scenario", "params"}``: the scenarios `names` (default: every
+    registered one) in turn, parameters uniform."""
     rng = np.random.default_rng(seed)
-    names = list(SCENARIOS)
+    names = list(SCENARIOS) if names is None else list(names)
     out = []
     for i in range(n):
         name = names[i % len(names)]
@@ -159,17 +165,23 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the draw's seed")
     ap.add_argument("--workers", type=int, default=2, help="worker processes (each plan holds ~2.5 GB)")
     ap.add_argument("--runs", default="runs/variant_sweep", help="per-variant files (resumed)")
-    ap.add_argument("--out", default="results", help="folder for variant_sweep.{md,csv}")
+    ap.add_argument("--out", default="results", help="folder for <name>.{md,csv}")
+    ap.add_argument("--scenarios", default="all", help="comma list of registered scenarios drawn in turn (default all)")
+    ap.add_argument("--name", default="variant_sweep", help="the summary files' stem")
     args = ap.parse_args(argv)
     if args.variants < 1 or args.workers < 1:
         ap.error("--variants and --workers must be >= 1")
-    variants = draw_variants(args.variants, args.seed)
+    names = list(SCENARIOS) if args.scenarios == "all" else [n.strip() for n in args.scenarios.split(",") if n.strip()]
+    unknown = [n for n in names if n not in SCENARIOS]
+    if unknown or not names:
+        ap.error(f"--scenarios: unknown {unknown or 'empty list'}; valid: {', '.join(SCENARIOS)} (or all)")
+    variants = draw_variants(args.variants, args.seed, names)
     Path(args.runs).mkdir(parents=True, exist_ok=True)
     rows = execute_all(partial(run_one, runs=args.runs), variants, workers=args.workers, desc="variants")
     table, md = summarize(pd.DataFrame(rows).sort_values("index"))
     out = Path(args.out)
-    atomic_write(out / "variant_sweep.csv", table.to_csv(index=False))
-    atomic_write(out / "variant_sweep.md", md)
+    atomic_write(out / f"{args.name}.csv", table.to_csv(index=False))
+    atomic_write(out / f"{args.name}.md", md)
     print(md)
     return 0
 

@@ -18,7 +18,7 @@ import numpy as np
 from wl_envs.errors import ConfigError, UnknownNameError
 from wl_envs.gaits import GAITS
 from wl_envs.robot.params import RobotParams
-from wl_envs.terrain import FlatTerrain, GapTerrain, StepTerrain, Terrain
+from wl_envs.terrain import FlatTerrain, GapTerrain, RoughTerrain, SlopeTerrain, StepTerrain, Terrain
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,9 @@ class Scenario:
 
 _GAP = GapTerrain(gap_start=0.95, gap_width=0.25)
 _STEP = StepTerrain(step_x=1.05, step_height=0.12)
+_SLOPE = SlopeTerrain(slope_start=0.8, slope_length=0.8, angle=0.25)
+_SLOPE_DOWN = SlopeTerrain(slope_start=0.6, slope_length=0.6, angle=-0.2)
+_ROUGH = RoughTerrain(seed=0, amplitude=0.02)
 
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
@@ -141,6 +144,30 @@ SCENARIOS: dict[str, Scenario] = {
             nominal_speed=0.85,
             description="all wheels rolling, 2 m forward",
         ),
+        Scenario(
+            "Slope",
+            _SLOPE,
+            "drive",
+            goal_xy=(2.3, 0.0),
+            nominal_speed=0.95,
+            description="all wheels rolling up a 0.25 rad (14 deg) ramp onto a 0.2 m plateau",
+        ),
+        Scenario(
+            "SlopeTrot",
+            _SLOPE_DOWN,
+            "trot",
+            goal_xy=(1.6, 0.0),
+            nominal_speed=0.67,
+            description="hybrid trot down a 0.2 rad (11 deg) ramp, 0.12 m down",
+        ),
+        Scenario(
+            "Rough",
+            _ROUGH,
+            "trot",
+            goal_xy=(1.2, 0.0),
+            nominal_speed=0.5,
+            description="hybrid trot over a heightfield of 2 cm standard deviation",
+        ),
     )
 }
 
@@ -152,13 +179,17 @@ PARAMETER_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "Gap": {"gap_width": (0.15, 0.25), "goal_x": (1.9, 2.2)},
     "Stairs": {"step_height": (0.06, 0.14), "goal_x": (2.0, 2.4)},
     "Drive": {"goal_x": (1.5, 2.5), "goal_y": (-0.3, 0.3)},
+    "Slope": {"angle": (0.17, 0.35), "goal_x": (2.1, 2.5)},
+    "SlopeTrot": {"angle": (-0.22, -0.15), "goal_x": (1.5, 1.7)},
+    "Rough": {"amplitude": (0.01, 0.03), "goal_x": (0.9, 1.5)},
 }
 """The range [low, high] of every overridable parameter of each registered scenario (m, rad) that
 the project claims to plan and track, the rest at the scenario's default (duration 2.4 s): goals
 at 0.4-1.05 m/s on average, gaps of 0.15-0.25 m (0.3 m plans converge on motions that fail the
-0.01 s dynamics check), steps of 6-14 cm. `benchmarks/variant_sweep.py` draws variants uniformly
+0.01 s dynamics check), steps of 6-14 cm, ramps of 10-20 deg driven up and 9-13 deg trotted down,
+rough ground of 1-3 cm standard deviation. `benchmarks/variant_sweep.py` draws variants uniformly
 from these ranges and measures how many plan, pass the check and are tracked
-(`results/variant_sweep.md`)."""
+(`results/variant_sweep.md`; the slope and rough scenarios: `results/variant_sweep_terrains.md`)."""
 
 _SCENARIO_KEYS = {"goal_xy", "goal_yaw", "start_xy", "start_yaw", "duration", "gait", "nominal_speed", "terrain"}
 _COORDINATE_KEYS = {
@@ -208,6 +239,11 @@ def make_scenario(name: str, **overrides) -> Scenario:
             f"unknown scenario argument(s) {sorted(unknown)} for {name!r}; accepted: "
             f"{sorted(_SCENARIO_KEYS - {'terrain'} | set(_COORDINATE_KEYS))} and the terrain's {sorted(terrain_fields)}"
         )
+    for key, value in terrain_kwargs.items():  # integer fields (a rough terrain's seed) from a spec's floats
+        if isinstance(getattr(terrain, key), int) and not isinstance(value, int):
+            if not (isinstance(value, float) and value.is_integer()):
+                raise ConfigError(f"terrain argument {key} must be an integer, got {value!r}")
+            terrain_kwargs[key] = int(value)
     if terrain_kwargs:
         terrain = dataclasses.replace(terrain, **terrain_kwargs)
     for key in ("goal_xy", "start_xy"):

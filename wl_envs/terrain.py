@@ -530,6 +530,7 @@ class RoughTerrain(Terrain):
             type=mujoco.mjtGeom.mjGEOM_HFIELD,
             hfieldname="rough",
             pos=[(x0 + x1) / 2, (y0 + y1) / 2, lo],
+            material=FEATURE_MATERIAL,
         )
         self._geom(spec, name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, self._floor])
 

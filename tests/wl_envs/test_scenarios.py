@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -139,6 +141,11 @@ def test_scenario_specs_name_variants_for_the_command_lines(tmp_path):
         parse_scenario(str(tmp_path / "missing.json"))
     with pytest.raises(UnknownNameError, match="TrotForward"):
         parse_scenario("Gapp:gap_width=0.3")
+    # an integer field (the rough surface's seed) from a spec's number, and not from a fraction
+    rough = parse_scenario("Rough:seed=3,amplitude=0.03")
+    assert rough.terrain.seed == 3 and isinstance(rough.terrain.seed, int) and rough.terrain.amplitude == 0.03
+    with pytest.raises(ConfigError, match="seed must be an integer, got 3.5"):
+        parse_scenario("Rough:seed=3.5")
 
 
 def test_parameter_ranges_cover_every_scenario_and_hold_its_default():
@@ -153,7 +160,7 @@ def test_parameter_ranges_cover_every_scenario_and_hold_its_default():
             "goal_x": base.goal_xy[0],
             "goal_y": base.goal_xy[1],
             "goal_yaw": base.goal_yaw,
-            **{f: getattr(base.terrain, f) for f in ("gap_width", "step_height") if hasattr(base.terrain, f)},
+            **{f.name: getattr(base.terrain, f.name) for f in dataclasses.fields(base.terrain)},
         }
         for key, (low, high) in ranges.items():
             assert low < high, (name, key)
