@@ -144,7 +144,7 @@ def test_scenario_specs_name_variants_for_the_command_lines(tmp_path):
     # an integer field (the rough surface's seed) from a spec's number, and not from a fraction
     rough = parse_scenario("Rough:seed=3,amplitude=0.03")
     assert rough.terrain.seed == 3 and isinstance(rough.terrain.seed, int) and rough.terrain.amplitude == 0.03
-    with pytest.raises(ConfigError, match="seed must be an integer, got 3.5"):
+    with pytest.raises(ConfigError, match=r"seed must be an integer, got 3\.5"):
         parse_scenario("Rough:seed=3.5")
 
 
