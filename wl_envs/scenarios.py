@@ -180,13 +180,13 @@ PARAMETER_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "Stairs": {"step_height": (0.06, 0.14), "goal_x": (2.0, 2.4)},
     "Drive": {"goal_x": (1.5, 2.5), "goal_y": (-0.3, 0.3)},
     "Slope": {"angle": (0.17, 0.35), "goal_x": (2.1, 2.5)},
-    "SlopeTrot": {"angle": (-0.22, -0.15), "goal_x": (1.5, 1.7)},
+    "SlopeTrot": {"angle": (-0.2, -0.15), "goal_x": (1.5, 1.7)},
     "Rough": {"amplitude": (0.01, 0.03), "goal_x": (0.9, 1.5)},
 }
 """The range [low, high] of every overridable parameter of each registered scenario (m, rad) that
 the project claims to plan and track, the rest at the scenario's default (duration 2.4 s): goals
 at 0.4-1.05 m/s on average, gaps of 0.15-0.25 m (0.3 m plans converge on motions that fail the
-0.01 s dynamics check), steps of 6-14 cm, ramps of 10-20 deg driven up and 9-13 deg trotted down,
+0.01 s dynamics check), steps of 6-14 cm, ramps of 10-20 deg driven up and 9-11.5 deg trotted down,
 rough ground of 1-3 cm standard deviation. `benchmarks/variant_sweep.py` draws variants uniformly
 from these ranges and measures how many plan, pass the check and are tracked
 (`results/variant_sweep.md`; the slope and rough scenarios: `results/variant_sweep_terrains.md`)."""

@@ -5,8 +5,8 @@ Left in the run directory: ``episodes/`` (one file per episode; ``episodes.csv``
 ``episodes.parquet`` hold the same rows) and the per-episode figures and videos outside
 `CURATED`. The curated figures show the cells where the table's story is told: the scenarios
 with swings, jumps and steps, on the kinematic references (the thesis's claim) and under
-``hardware``, for the expert and the baseline; the baseline on two relaxed references; videos of
-the expert under ``hardware``.
+``hardware``, for the expert and the baseline; the baseline on two relaxed references; the ramps
+and the rough ground under ``hardware``; videos of the expert under ``hardware``.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ TABLES = (
 )
 CURATED_SCENARIOS = ("TrotForward", "PaceForward", "Gap", "Stairs")
 CURATED_CELLS = (("kinematic", "nominal"), ("to", "hardware"))
+TERRAIN_SCENARIOS = ("Slope", "SlopeTrot", "Rough")
 CURATED = (
     *(
         f"figures/{s}/{c}_{r}_{k}.png"
@@ -38,7 +39,9 @@ CURATED = (
     # the relaxed references, tracked by the WBC alone: why the expert's advantage is small there
     "figures/TrotForward/wbc_only_relaxed_nominal.png",
     "figures/Gap/wbc_only_relaxed_nominal.png",
-    *(f"videos/{s}_expert_to_hardware.gif" for s in ("Gap", "Stairs")),
+    # the slope and rough terrains under hardware: figures of both controllers, videos of the expert
+    *(f"figures/{s}/{c}_to_hardware.png" for s in TERRAIN_SCENARIOS for c in ("expert", "wbc_only")),
+    *(f"videos/{s}_expert_to_hardware.gif" for s in ("Gap", "Stairs", *TERRAIN_SCENARIOS)),
 )
 
 
