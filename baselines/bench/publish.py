@@ -6,7 +6,8 @@ Left in the run directory: ``episodes/`` (one file per episode; ``episodes.csv``
 `CURATED`. The curated figures show the cells where the table's story is told: the scenarios
 with swings, jumps and steps, on the kinematic references (the thesis's claim) and under
 ``hardware``, for the expert and the baseline; the baseline on two relaxed references; the ramps
-and the rough ground under ``hardware``; videos of the expert under ``hardware``.
+and the rough ground under ``hardware``; videos of the expert under ``hardware`` (the other
+scenarios' videos stay in the run directory: each GIF is 0.8-1.3 MB).
 """
 
 from __future__ import annotations
@@ -39,9 +40,11 @@ CURATED = (
     # the relaxed references, tracked by the WBC alone: why the expert's advantage is small there
     "figures/TrotForward/wbc_only_relaxed_nominal.png",
     "figures/Gap/wbc_only_relaxed_nominal.png",
-    # the slope and rough terrains under hardware: figures of both controllers, videos of the expert
-    *(f"figures/{s}/{c}_to_hardware.png" for s in TERRAIN_SCENARIOS for c in ("expert", "wbc_only")),
-    *(f"videos/{s}_expert_to_hardware.gif" for s in ("Gap", "Stairs", *TERRAIN_SCENARIOS)),
+    # the slope and rough terrains under hardware: the expert on each; the trot down the ramp, the
+    # table's hardest cell for the MPC, with the baseline and as a video
+    *(f"figures/{s}/expert_to_hardware.png" for s in TERRAIN_SCENARIOS),
+    "figures/SlopeTrot/wbc_only_to_hardware.png",
+    *(f"videos/{s}_expert_to_hardware.gif" for s in ("Gap", "Stairs", "SlopeTrot")),
 )
 
 
