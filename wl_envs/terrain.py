@@ -340,7 +340,9 @@ class SlopeTerrain(Terrain):
     tan(angle)``, 11 mm at 0.2 rad), let a trot's swinging wheels pass 8 mm into the ridge of a
     descent (the fine grid's ``wheel_clearance``). It lies above the simulated surface by at most
     ``edge_width ln 2 tan(angle)`` in a valley and ``0.414 edge_width tan(angle)`` on a ridge
-    (11 and 7 mm at 0.2 rad)."""
+    (11 and 7 mm at 0.2 rad). The price is a bump at the ridge: the rounded surface rises by up
+    to 0.23 tan(angle) before it and falls by up to 1.23 tan(angle) past it (the planner sees 14 deg
+    on SlopeTrot's 11.5 deg descent)."""
 
     slope_start: float = 1.0
     slope_length: float = 1.5
