@@ -33,13 +33,12 @@ import numpy as np
 
 from planners.to.feasibility import failures, feasibility_report
 from planners.to.solver import (
-    ACCEPT_VIOLATION,
-    CAP_STATUSES,
     WARM_START_OPTIONS,
     TOResult,
     _options,
     _solve_stats,
     _solver,
+    accepted_or_raise,
     to_trajectory,
 )
 from wl_envs.errors import ConfigError, PlanningError
@@ -190,15 +189,7 @@ def replan(
     trajectory.meta["replanned_at"] = float(t)
     lam_g, lam_x = (np.asarray(sol[k]).ravel() for k in ("lam_g", "lam_x"))
     out = TOResult(trajectory, w, result.layout, stats, nlp, lam_g, lam_x)
-    at_cap = stats["status"] in CAP_STATUSES and stats["constraint_violation"] <= ACCEPT_VIOLATION
-    if not (st["success"] or at_cap):
-        raise PlanningError(
-            f"the re-plan of {scenario.name} at t={t:g} s did not solve: {st['return_status']} after "
-            f"{st['iter_count']} iterations (constraint violation {stats['constraint_violation']:.2e})",
-            status=st["return_status"],
-            last_iterate=w,
-            stats=stats,
-        )
+    accepted_or_raise(st, stats, w, f"the re-plan of {scenario.name} at t={t:g} s did not solve")
     check_dt = check_dt or nlp.config.check_dt
     report = feasibility_report(
         out, check_dt, t0=t, start=(np.asarray(state.pos, float), np.asarray(state.euler, float))

@@ -196,18 +196,10 @@ def plan(
     stats = _solve_stats(nlp, sol, st, solve_s, build_s + setup_s)
     stats["nlp_build_s"], stats["solver_setup_s"] = build_s, setup_s  # the Python graph; IPOPT's derivatives
     lam_g, lam_x = (np.asarray(sol[k]).ravel() for k in ("lam_g", "lam_x"))
-    at_cap = stats["status"] in CAP_STATUSES and stats["constraint_violation"] <= ACCEPT_VIOLATION
     result = TOResult(
         to_trajectory(nlp, w, scenario, robot, mass, stats), w, nlp.layout.describe(), stats, nlp, lam_g, lam_x
     )
-    if not (st["success"] or at_cap):
-        raise PlanningError(
-            f"IPOPT did not solve {scenario.name}: {st['return_status']} after {st['iter_count']} iterations "
-            f"(constraint violation {stats['constraint_violation']:.2e})",
-            status=st["return_status"],
-            last_iterate=w,
-            stats=stats,
-        )
+    at_cap = accepted_or_raise(st, stats, w, f"IPOPT did not solve {scenario.name}")
     if check or at_cap:
         t0 = time.perf_counter()
         report = feasibility_report(result, config.check_dt)
@@ -245,6 +237,22 @@ backtracking line search). It is returned flagged ``accepted_at_cap``, not throw
 
 ACCEPT_VIOLATION = 1e-6
 """Largest constraint violation of an iterate accepted at the cap (IPOPT's ``constr_viol_tol``)."""
+
+
+def accepted_or_raise(st: dict, stats: dict, w: np.ndarray, what: str) -> bool:
+    """Whether IPOPT's result (its `st` stats, our `stats`) stopped at a cap on an iterate within
+    `ACCEPT_VIOLATION` (to be checked before use); raises `PlanningError` ("`what`: status after
+    N iterations ...", carrying the iterate `w`) when it neither solved nor stopped so."""
+    at_cap = stats["status"] in CAP_STATUSES and stats["constraint_violation"] <= ACCEPT_VIOLATION
+    if not (st["success"] or at_cap):
+        raise PlanningError(
+            f"{what}: {st['return_status']} after {st['iter_count']} iterations "
+            f"(constraint violation {stats['constraint_violation']:.2e})",
+            status=st["return_status"],
+            last_iterate=w,
+            stats=stats,
+        )
+    return at_cap
 
 
 def _guess(scenario: Scenario, robot: RobotParams, mass: float, initial_guess):
