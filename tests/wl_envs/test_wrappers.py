@@ -32,14 +32,17 @@ def test_observation_noise_has_the_stated_spread_and_follows_the_seed():
     noisy = ObservationNoise(gym.make("wl_envs/Drive-v0"))
     sl = clean.unwrapped.obs_slices
     o_clean, _ = clean.reset(seed=1)
+    noisy.reset(seed=2)  # seeds the noise stream; the resets below continue it (an unseeded draw made this flaky)
     diffs = []
     for _ in range(400):
         o_noisy, _ = noisy.reset(seed=None)
         diffs.append(o_noisy - o_clean)
     diffs = np.array(diffs)
     for part, std in DEFAULT_NOISE.items():
-        measured = diffs[:, sl[part]].std()
-        assert abs(measured - std) <= 0.1 * std, part
+        samples = diffs[:, sl[part]]
+        measured = samples.std()
+        # a sample std over n draws has a relative standard error of 1/sqrt(2n): allow 4 of them
+        assert abs(measured - std) <= 4.0 / np.sqrt(2 * samples.size) * std, part
     assert np.all(diffs[:, sl["phase"]] == 0) and np.all(diffs[:, sl["ref_contact"]] == 0)
     a, _ = noisy.reset(seed=7)
     b, _ = noisy.reset(seed=7)
