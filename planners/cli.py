@@ -10,7 +10,7 @@ from pathlib import Path
 
 from planners.to.feasibility import feasibility_report, passes
 from planners.to.formulation import TOConfig, relaxed_config
-from planners.to.solver import plan
+from planners.to.solver import plan, plan_with_fallback
 from wl_envs.errors import PlanningError, WlEnvsError
 from wl_envs.files import check_writable
 from wl_envs.reference import reference_cache_dir, reference_key
@@ -64,9 +64,11 @@ def _solve_one(
     if out is None:
         out = reference_cache_dir() / (reference_key(scenario, default_robot_params(), config) + ".npz")
         out.parent.mkdir(parents=True, exist_ok=True)
-    guess = Trajectory.load(initial_guess) if initial_guess is not None else None
     try:
-        result = plan(scenario, config=config, verbose=verbose, initial_guess=guess)
+        if initial_guess is None:  # the heuristic, else the nearest shipped reference
+            result = plan_with_fallback(scenario, config=config, verbose=verbose)
+        else:
+            result = plan(scenario, config=config, verbose=verbose, initial_guess=Trajectory.load(initial_guess))
     except PlanningError as e:
         print(f"{name}: FAILED ({e.status}): {e}")
         if e.trajectory is not None:  # a converged or capped plan that fails the check: kept to look at
@@ -78,8 +80,9 @@ def _solve_one(
     for dt in (0.01, 0.04):
         reports.setdefault(f"dt_{dt}", feasibility_report(result, dt))
     fine, coarse = reports[f"dt_{check_dt}"], reports["dt_0.04"]
-    # where IPOPT started: the gait's heuristic, or the trajectory given (its file name)
-    result.trajectory.meta["initial_guess"] = "heuristic" if initial_guess is None else Path(initial_guess).name
+    # where IPOPT started: the gait's heuristic, the nearest shipped reference, or the trajectory given (its file)
+    if initial_guess is not None:
+        result.trajectory.meta["initial_guess"] = Path(initial_guess).name
     path = result.trajectory.save(out)
     st = result.stats
     ok = passes(fine)

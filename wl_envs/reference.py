@@ -308,6 +308,25 @@ def shipped_reference(scenario: Scenario, params: RobotParams, kind: str = "to",
     return None
 
 
+def nearest_shipped_reference(scenario: Scenario, source: str = "to", mass_factor: float = 1.0):
+    """A shipped reference to start the TO of `scenario` from, its nearest solved neighbour: the
+    registered scenario it derives from (its name, without `make_scenario`'s ``-custom``), in the
+    shipped set of `source` whose planner mass factor is nearest `mass_factor` (any robot: it is
+    only a starting point). The TO takes its contact schedule from the guess, so the variant must
+    keep the registered gait and duration. Returns (the set's name, the Trajectory), or None when
+    `scenario` does not derive from a registered one so, or no such set holds it."""
+    name = scenario.name.removesuffix("-custom")
+    base = SCENARIOS.get(name)
+    if base is None or (base.gait, base.duration) != (scenario.gait, scenario.duration):
+        return None
+    candidates = [(abs(spec.mass_factor - mass_factor), key) for key, spec in REFERENCE_VARIANTS.items()]
+    for _, key in sorted(candidates):
+        spec = REFERENCE_VARIANTS[key]
+        if spec.source == source and cached_reference_path(name, key).exists():
+            return key, Trajectory.load(cached_reference_path(name, key))
+    return None
+
+
 def resolve_reference(
     scenario: Scenario,
     params: RobotParams,
@@ -325,8 +344,9 @@ def resolve_reference(
             ``"kinematic"`` builds the provisional kinematic reference; ``"to"`` and ``"relaxed"``
             give the shipped plan of a registered, unmodified scenario for the default robot,
             else the plan cached in `reference_cache_dir` under its `reference_key`, else plan it
-            now (`planners.to.solver.plan`: a log line on ``wl_envs.reference`` says so and how
-            long it took; tens of seconds, most of it building the NLP) and cache it.
+            now (`planners.to.solver.plan_with_fallback`: from the gait's heuristic, else from the
+            nearest shipped reference; a log line on ``wl_envs.reference`` says so and how long it
+            took, tens of seconds, most of it building the NLP) and cache it.
         mass_factor: plan for this factor times the robot's mass (0.5: the half-mass plans).
         cache_dir: the cache folder (default `reference_cache_dir()`).
 
@@ -359,13 +379,13 @@ def resolve_reference(
 
 
 def _plan_and_cache(scenario: Scenario, params: RobotParams, config, path: Path) -> Trajectory:
-    from planners.to.solver import plan
+    from planners.to.solver import plan_with_fallback
 
     log.warning("no %s reference of %s cached: planning it (TO, typically 10-90 s) into %s", config.source,
                 scenario.name, path)  # fmt: skip
     t0 = time.perf_counter()
     try:
-        result = plan(scenario, params, config)
+        result = plan_with_fallback(scenario, params, config)
     except PlanningError as e:
         raise PlanningError(
             f"no {config.source} reference for {scenario.name}: {e}; pass reference='kinematic' to track the "
@@ -379,8 +399,9 @@ def _plan_and_cache(scenario: Scenario, params: RobotParams, config, path: Path)
         ) from e
     st = result.stats
     log.warning(
-        "planned %s in %.1f s (build %.1f s, solve %.1f s, %d iterations; checked); cached as %s",
-        scenario.name, time.perf_counter() - t0, st["build_time_s"], st["solve_time_s"], st["iterations"], path,
+        "planned %s in %.1f s (from %s: build %.1f s, solve %.1f s, %d iterations; checked); cached as %s",
+        scenario.name, time.perf_counter() - t0, st["initial_guess"], st["build_time_s"], st["solve_time_s"],
+        st["iterations"], path,
     )  # fmt: skip
     path.parent.mkdir(parents=True, exist_ok=True)
     result.trajectory.save(path)

@@ -224,6 +224,71 @@ def plan(
     return result
 
 
+def fallback_starts(scenario: Scenario, config: TOConfig, mass_factor: float = 1.0) -> list[tuple[str, Trajectory]]:
+    """The starts `plan_with_fallback` tries after the heuristic, in order: the nearest shipped
+    reference of the config's own kind (``"to"`` or ``"relaxed"``), then, for a ``"to"`` plan, the
+    nearest relaxed one (`wl_envs.reference.nearest_shipped_reference`). Each (label
+    ``"shipped:<set>"``, the Trajectory)."""
+    from wl_envs.reference import nearest_shipped_reference
+
+    out = []
+    for source in dict.fromkeys((config.source, "relaxed")):
+        nearest = nearest_shipped_reference(scenario, source, mass_factor)
+        if nearest is not None:
+            out.append((f"shipped:{nearest[0]}", nearest[1]))
+    return out
+
+
+def plan_with_fallback(
+    scenario: Scenario | str,
+    robot: RobotParams | None = None,
+    config: TOConfig | None = None,
+    model: ControlModel | None = None,
+    verbose: bool = False,
+) -> TOResult:
+    """`plan` from the gait's heuristic guess, and when that fails, from the nearest shipped
+    references in turn (`fallback_starts`): the on-demand path's planner (``gym.make`` with
+    overrides, ``wl-plan``).
+
+    Why: of the 56 variants of ``results/variant_sweep.md`` the heuristic start failed 7 (gaps and
+    stairs: capped, or converged on plans that fail the fine-grid check). The shipped nominal plan
+    of the scenario starts three stairs and one gap on the right side of those local minima; the
+    other gaps converge from it on plans 3-6 % over the dynamics check, and the relaxed plan (the
+    thesis's coarse TO, a smoother motion) starts them well (``benchmarks/variant_sweep.py``
+    measures every start). The result's ``stats["initial_guess"]`` says which start it came from
+    ("heuristic" or ``"shipped:<set>"``) and ``stats["attempts"]`` what each attempt ended with.
+    Raises the last attempt's `PlanningError`, its message naming every attempt."""
+    if isinstance(scenario, str):
+        scenario = make_scenario(scenario)
+    config = config or TOConfig()
+    mass_factor = 1.0
+    if config.mass is not None:
+        mass_factor = config.mass / (model.params if model is not None else robot or default_robot_params()).total_mass
+    attempts: list[dict] = []
+    error: PlanningError | None = None
+    for label, guess in [("heuristic", None), *fallback_starts(scenario, config, mass_factor)]:
+        try:
+            result = plan(scenario, robot, config, initial_guess=guess, verbose=verbose, model=model)
+        except PlanningError as e:
+            attempts.append({"initial_guess": label, "status": e.status, "failed": list(e.failed or ())})
+            error = e
+            continue
+        attempts.append({"initial_guess": label, "status": result.stats["status"], "failed": []})
+        result.stats["initial_guess"], result.stats["attempts"] = label, attempts
+        result.trajectory.meta["initial_guess"] = label
+        return result
+    tried = "; ".join(f"from {a['initial_guess']}: {a['status']} {','.join(a['failed'])}".strip() for a in attempts)
+    raise PlanningError(
+        f"{error} (tried {tried})",
+        status=error.status,
+        last_iterate=error.last_iterate,
+        stats={**(error.stats or {}), "attempts": attempts},
+        violations=error.violations,
+        failed=error.failed,
+        trajectory=error.trajectory,
+    ) from error
+
+
 CHECK_FAILED = "Check_Failed"
 """`PlanningError.status` of a converged solve whose plan fails the feasibility check."""
 
