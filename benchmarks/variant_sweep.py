@@ -129,12 +129,17 @@ def _fallback(df: pd.DataFrame) -> pd.DataFrame:
     """Per variant, what `planners.to.solver.plan_with_fallback` returns: the plan of the first
     start in `STARTS` that gave one, else the last start's failure (its rows, ``start`` saying
     which)."""
-    out = df[df.start == STARTS[0]].set_index("index")
-    for start in STARTS[1:]:
-        later = df[df.start == start].set_index("index")
-        use = ~out.planned & out.index.isin(later.index)
-        out.loc[use] = later.loc[use.index[use]]
-    return out.reset_index()
+    by_start = {start: df[df.start == start].set_index("index") for start in STARTS}
+    rows = []
+    for index, chosen in by_start[STARTS[0]].iterrows():
+        total = chosen.plan_wall_s
+        for start in STARTS[1:]:
+            if chosen.planned or index not in by_start[start].index:
+                break
+            chosen = by_start[start].loc[index]
+            total += chosen.plan_wall_s
+        rows.append({**chosen.to_dict(), "index": index, "total_wall_s": total})
+    return pd.DataFrame(rows)
 
 
 def _group_row(name: str, g: pd.DataFrame) -> dict:
@@ -151,6 +156,9 @@ def _group_row(name: str, g: pd.DataFrame) -> dict:
         "median_build_s": float(g.build_s.median()),
         "median_solve_s": float(g.solve_s.median()),
         "median_iterations": float(g.iterations.median()),
+        # the wall time until a plan (or the last failure), earlier failed attempts included
+        "median_total_wall_s": float(g.get("total_wall_s", g.plan_wall_s).median()),
+        "max_total_wall_s": float(g.get("total_wall_s", g.plan_wall_s).max()),
     }
 
 
@@ -177,14 +185,15 @@ def summarize(df: pd.DataFrame) -> tuple[pd.DataFrame, str]:
         "(*shipped*, warm; `wl_envs.reference.nearest_shipped_reference`); *fallback* is what the on-demand "
         "planner (`planners.to.solver.plan_with_fallback`) returns: the heuristic start's plan, else the shipped "
         "start's, else the plan from the scenario's shipped relaxed plan (*shipped_relaxed*, tried where both "
-        "failed; its times count in the fallback's medians, the earlier failed attempts' do not). "
+        "failed; its build and solve count in the fallback's medians, and the last column adds the earlier failed "
+        "attempts' wall time). "
         "Each plan passes the 0.01 s check or counts as not planned; then the expert (rigid-body MPC) and the "
         "wheel-aware expert track it, nominal. Success: no fall and within 0.2 m of the goal; over all variants "
         "(a variant without a plan counts as a failure) and, in brackets, over the planned ones.",
         "",
         "| start | scenario | variants | planned and checked | at the cap | expert | expert_wheels "
-        "| build / solve [s] (median) | IPOPT iterations (median) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| build / solve [s] (median) | IPOPT iterations (median) | wall until planned [s] (median / max) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
@@ -192,7 +201,8 @@ def summarize(df: pd.DataFrame) -> tuple[pd.DataFrame, str]:
             f"{r['accepted_at_cap']} | "
             f"{100 * r['expert_success']:.0f} % ({100 * r['expert_success_of_planned']:.0f} %) | "
             f"{100 * r['expert_wheels_success']:.0f} % ({100 * r['expert_wheels_success_of_planned']:.0f} %) | "
-            f"{r['median_build_s']:.1f} / {r['median_solve_s']:.1f} | {r['median_iterations']:.0f} |"
+            f"{r['median_build_s']:.1f} / {r['median_solve_s']:.1f} | {r['median_iterations']:.0f} | "
+            f"{r['median_total_wall_s']:.0f} / {r['max_total_wall_s']:.0f} |"
         )
     failed = df[~df.planned].sort_values(["index", "start"])
     if len(failed):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import logging
 import time
 from dataclasses import dataclass
 
@@ -27,6 +28,8 @@ from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.params import RobotParams, default_robot_params
 from wl_envs.scenarios import Scenario, make_scenario
 from wl_envs.trajectory import DT, FORMAT_VERSION, Trajectory
+
+log = logging.getLogger("planners.to")
 
 MAX_SPEED = 2.5  # [m/s] an average speed above this is out of reach (wheel limit 3 m/s)
 
@@ -266,12 +269,16 @@ def plan_with_fallback(
         mass_factor = config.mass / (model.params if model is not None else robot or default_robot_params()).total_mass
     attempts: list[dict] = []
     error: PlanningError | None = None
-    for label, guess in [("heuristic", None), *fallback_starts(scenario, config, mass_factor)]:
+    starts = [("heuristic", None), *fallback_starts(scenario, config, mass_factor)]
+    for k, (label, guess) in enumerate(starts):
         try:
             result = plan(scenario, robot, config, initial_guess=guess, verbose=verbose, model=model)
         except PlanningError as e:
             attempts.append({"initial_guess": label, "status": e.status, "failed": list(e.failed or ())})
             error = e
+            if k + 1 < len(starts):
+                log.warning("the TO of %s from %s failed (%s); trying from %s", scenario.name, label, e.status,
+                            starts[k + 1][0])  # fmt: skip
             continue
         attempts.append({"initial_guess": label, "status": result.stats["status"], "failed": []})
         result.stats["initial_guess"], result.stats["attempts"] = label, attempts
