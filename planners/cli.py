@@ -146,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
         "--initial-guess",
         type=Path,
         default=None,
-        help="start IPOPT from this Trajectory (.npz, of the same gait; one SCENARIO only) instead of the heuristic",
+        help="start IPOPT from this Trajectory (.npz, of the same gait; one SCENARIO only); default: the heuristic, "
+        "and where it fails the scenario's shipped plans (planners.to.solver.plan_with_fallback)",
     )
     parser.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     args = parser.parse_args(argv)

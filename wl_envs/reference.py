@@ -314,7 +314,7 @@ def nearest_shipped_reference(scenario: Scenario, source: str = "to", mass_facto
     shipped set of `source` whose planner mass factor is nearest `mass_factor` (any robot: it is
     only a starting point). The TO takes its contact schedule from the guess, so the variant must
     keep the registered gait and duration. Returns (the set's name, the Trajectory), or None when
-    `scenario` does not derive from a registered one so, or no such set holds it."""
+    `scenario` is not such a variant of a registered one, or no such set holds it."""
     name = scenario.name.removesuffix("-custom")
     base = SCENARIOS.get(name)
     if base is None or (base.gait, base.duration) != (scenario.gait, scenario.duration):
