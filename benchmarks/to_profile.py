@@ -10,7 +10,8 @@
 3. **Solver variants** on the same NLP from the same start: the linear solvers this casadi's
    IPOPT offers (MUMPS, SPRAL; the HSL ones where the library is found), and IPOPT's
    limited-memory (L-BFGS) Hessian, which TOWR uses, instead of the exact one; and the phase
-   durations fixed at the gait's (`TOConfig.optimize_durations`), TOWR's default. Each: setup,
+   durations fixed at the gait's (`TOConfig.optimize_durations`), TOWR's default; and the base
+   states at the wheels' moving times lifted into variables (`TOConfig.lift_base_states`). Each: setup,
    solve, iterations, status (or why it is unavailable), and whether the plan passes the fine-grid
    check.
 
@@ -44,10 +45,12 @@ VARIANTS = (
     ("ma57", "exact", {}),
     ("mumps", "limited-memory", {}),
     ("mumps", "exact", {"optimize_durations": False}),
+    ("mumps", "exact", {"lift_base_states": True}),
 )
 """(linear solver, Hessian, `TOConfig` overrides) tried in section 3; the first is `plan`'s
-default. The last fixes the phase durations at the gait's (TOWR's default): every point of the
-motion at a fixed time, so no row depends on the switch times."""
+default. ``optimize_durations=False`` fixes the phase durations at the gait's (TOWR's default):
+every point of the motion at a fixed time, so no row depends on the switch times;
+``lift_base_states`` makes the base state at the wheels' (moving) times auxiliary variables."""
 
 
 def default_solve(name: str) -> dict:

@@ -98,6 +98,14 @@ class TOConfig:
         mass, inertia: override the `ControlModel`'s total mass [kg] and composite inertia
             (principal moments, [kg m^2]) in the plan (the half-mass references); None: the
             model's.
+        lift_base_states: the base state (position, Euler angles and their rates) at every time
+            that moves with the switch times (a wheel's points) as 12 auxiliary variables, tied to
+            the base splines by equality rows (family ``base_lift``): the same NLP, its optimum
+            unchanged, but the rows that use the state (kinematic range, joint speeds, hip
+            torques, contact frames) no longer carry the spline selection by symbolic time into
+            their second derivatives. Off by default (the shipped references were planned without
+            it); on TrotForward it cut IPOPT's setup from 39-43 s to 26 s and the Lagrangian's
+            Hessian evaluations 4x at the same optimum (`benchmarks/to_profile.py`).
         max_iter, max_cpu_time, tol: IPOPT limits.
         check_dt: step of the feasibility check a plan must pass to be returned
             (`planners.to.feasibility`; 0.01 s, finer than the knots; the relaxed config checks at
@@ -135,6 +143,7 @@ class TOConfig:
     )
     mass: float | None = None
     inertia: tuple[float, float, float] | None = None
+    lift_base_states: bool = False
     max_iter: int = 500
     max_cpu_time: float = 60.0
     tol: float = 1e-6
@@ -507,6 +516,9 @@ class NlpFormulation:
 
     def base_pose_at(self, t, window: tuple[float, float], with_velocity: bool = False):
         """Base (position, Euler angles[, velocity]) at a symbolic time known to lie in `window`."""
+        if self._lifted(t):
+            pos, eul, vel, _ = self.base_state_at(t, window)
+            return (pos, eul, vel) if with_velocity else (pos, eul)
         P, V, E, R = self.base_nodes
         lo, hi = window
         ks = [k for k in range(self.n_base) if (k + 1) * self.base_dt >= lo and k * self.base_dt <= hi]
@@ -519,9 +531,29 @@ class NlpFormulation:
             pos, eul, vel = pos + on * p, eul + on * e, vel + on * v
         return (pos, eul, vel) if with_velocity else (pos, eul)
 
+    def _lifted(self, t) -> bool:
+        """Whether the base state at `t` is an auxiliary variable (`TOConfig.lift_base_states`)."""
+        return self.config.lift_base_states and isinstance(t, ca.SX) and not t.is_constant()
+
     def base_state_at(self, t, window: tuple[float, float]):
         """Base (position, Euler angles, velocity, Euler-angle rates) at a symbolic time known to
-        lie in `window`."""
+        lie in `window`; with `TOConfig.lift_base_states`, auxiliary variables (one set per
+        distinct time expression) tied to the splines there by ``base_lift`` rows."""
+        if not self._lifted(t):
+            return self._base_state_expr(t, window)
+        key = ("base_state", str(t))
+        if key not in self.cache:
+            expr = ca.vertcat(*self._base_state_expr(t, window))
+            so_far = ca.Function("lift_start", [self.layout.symbol], [expr])  # of the base and switch blocks
+            x0 = np.asarray(so_far(self.layout.vector("x0"))).ravel()
+            n = sum(1 for k in self.cache if k[0] == "base_state")
+            z = self.layout.add(f"base_state_{n}", (12,), x0)
+            self.add("base_lift", z - expr, 0.0, 0.0, t)
+            self.cache[key] = (z[0:3], z[3:6], z[6:9], z[9:12])
+        return self.cache[key]
+
+    def _base_state_expr(self, t, window: tuple[float, float]):
+        """`base_state_at` as an expression of the base nodes."""
         P, V, E, R = self.base_nodes
         lo, hi = window
         ks = [k for k in range(self.n_base) if (k + 1) * self.base_dt >= lo and k * self.base_dt <= hi]

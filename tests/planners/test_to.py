@@ -118,6 +118,22 @@ def test_the_optimum_is_unique(short_trot):
         assert np.abs(again.w[block.slice] - short_trot.w[block.slice]).max() <= 1e-3
 
 
+
+def test_lifted_base_states_are_the_same_nlp(short_trot):
+    """`TOConfig.lift_base_states` adds variables and the equality rows that tie them, not a new
+    problem: the same optimum (cost and motion), every lifted row met."""
+    lifted = plan(short_trot.nlp.scenario, config=TOConfig(lift_base_states=True))
+    families = np.asarray(lifted.nlp.g_families)
+    n_lift = int((families == "base_lift").sum())
+    assert n_lift > 0 and n_lift % 12 == 0
+    assert lifted.stats["n_variables"] == short_trot.stats["n_variables"] + n_lift
+    assert lifted.stats["n_constraints"] == short_trot.stats["n_constraints"] + n_lift
+    g = np.asarray(ca.Function("g", [lifted.nlp.w], [lifted.nlp.g])(lifted.w)).ravel()
+    assert np.abs(g[families == "base_lift"]).max() <= 1e-6
+    assert abs(lifted.stats["cost"] - short_trot.stats["cost"]) <= 1e-4 * short_trot.stats["cost"]
+    assert np.abs(lifted.trajectory.base_pos - short_trot.trajectory.base_pos).max() <= 1e-3
+    assert np.abs(lifted.trajectory.wheel_pos - short_trot.trajectory.wheel_pos).max() <= 1e-3
+
 def test_goal_sensitivity_predicts_a_nearby_solution(short_trot):
     """The first-order prediction w + dw/dp dp of the solution for a goal moved by dp (4 mm,
     -3 mm, 5 mrad) is much closer to that solution than w itself."""
