@@ -86,7 +86,7 @@ def run_one(task: tuple[dict, str], runs: str) -> dict:
     """Plan one variant from one start (`STARTS`) and track it (its row, also written under `runs`:
     ``<index>_<scenario>.json`` from the heuristic, ``..._shipped.json`` from the shipped plan)."""
     from planners.to import solver
-    from wl_envs.errors import PlanningError
+    from wl_envs.errors import ConfigError, PlanningError
     from wl_envs.reference import nearest_shipped_reference
     from wl_envs.scenarios import make_scenario
 
@@ -98,7 +98,12 @@ def run_one(task: tuple[dict, str], runs: str) -> dict:
     scenario = make_scenario(variant["scenario"], **variant["params"])
     solver._SOLVERS.clear()  # a cold plan: the NLP built and IPOPT set up anew
     row = {**variant, "start": start, "params": json.dumps(variant["params"], sort_keys=True)}
-    guess = None if start == "heuristic" else nearest_shipped_reference(scenario, SHIPPED_SOURCES[start])[1]
+    guess = None
+    if start != "heuristic":
+        nearest = nearest_shipped_reference(scenario, SHIPPED_SOURCES[start])
+        if nearest is None:
+            raise ConfigError(f"{scenario.name} has no shipped {SHIPPED_SOURCES[start]!r} plan to start from")
+        guess = nearest[1]
     t0 = time.perf_counter()
     try:
         result = solver.plan(scenario, initial_guess=guess)
