@@ -84,6 +84,11 @@ def shipped(params):
     return {name: load_reference_variant(name, params, "relaxed") for name in SCENARIOS}
 
 
+NEWER_SETTINGS = ("lift_base_states",)
+"""`TOConfig` fields added after the shipped relaxed plans were made (each off by default, which
+is how those plans were made)."""
+
+
 def _to_feasibility(name: str) -> dict:
     return json.loads(cached_reference_path(name).with_suffix(".json").read_text())["feasibility"]
 
@@ -94,8 +99,10 @@ def test_every_scenario_ships_a_converged_relaxed_reference(name, shipped, param
     meta = trajectory.meta
     assert cached_reference_path(name, "relaxed").parent.name == "relaxed"
     assert meta["source"] == "relaxed" and meta["scenario"] == name
-    # the relaxed config, up to IPOPT's CPU cap (raised for the gap and the stair on this 2-core machine)
-    assert meta["to_config"] == _jsonable(relaxed_config(max_cpu_time=meta["to_config"]["max_cpu_time"]))
+    # the relaxed config, up to IPOPT's CPU cap (raised for the gap and the stair on this 2-core machine);
+    # a setting newer than the plan is recorded by its absence: the plan was made as its default makes them
+    expected = _jsonable(relaxed_config(max_cpu_time=meta["to_config"]["max_cpu_time"]))
+    assert {**{k: expected[k] for k in NEWER_SETTINGS}, **meta["to_config"]} == expected
     assert meta["mass"] == pytest.approx(params.total_mass)
     assert meta["solver"]["success"] and meta["solver"]["constraint_violation"] < 1e-5
     scenario = make_scenario(name)
