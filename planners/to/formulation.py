@@ -280,6 +280,7 @@ class NlpFormulation:
         self.layout = VariableLayout()
         self._grad_h = None
         self.cache: dict = {}  # expressions shared by constraint families (contact frames)
+        self._lifted_states: dict = {}  # by time expression: the lifted base states (`base_state_at`)
         self._omega_fn = None
         self._rows: list[tuple[ca.SX, np.ndarray, np.ndarray, str]] = []
         self._row_times: list[tuple[object, int]] = []
@@ -541,16 +542,15 @@ class NlpFormulation:
         distinct time expression) tied to the splines there by ``base_lift`` rows."""
         if not self._lifted(t):
             return self._base_state_expr(t, window)
-        key = ("base_state", str(t))
-        if key not in self.cache:
+        key = str(t)
+        if key not in self._lifted_states:
             expr = ca.vertcat(*self._base_state_expr(t, window))
             so_far = ca.Function("lift_start", [self.layout.symbol], [expr])  # of the base and switch blocks
             x0 = np.asarray(so_far(self.layout.vector("x0"))).ravel()
-            n = sum(1 for k in self.cache if k[0] == "base_state")
-            z = self.layout.add(f"base_state_{n}", (12,), x0)
+            z = self.layout.add(f"base_state_{len(self._lifted_states)}", (12,), x0)
             self.add("base_lift", z - expr, 0.0, 0.0, t)
-            self.cache[key] = (z[0:3], z[3:6], z[6:9], z[9:12])
-        return self.cache[key]
+            self._lifted_states[key] = (z[0:3], z[3:6], z[6:9], z[9:12])
+        return self._lifted_states[key]
 
     def _base_state_expr(self, t, window: tuple[float, float]):
         """`base_state_at` as an expression of the base nodes."""
