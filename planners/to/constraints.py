@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from planners.to.joint_speed import leg_geometry, leg_joint_rates
+from planners.to.joint_speed import LegGeometry, leg_geometry, leg_joint_rates
 from planners.to.splines import euler_rates_matrix, hermite, rotation_matrix
 from wl_envs.constants import FRICTION_FACETS, GRAVITY_W, STANDARD_GRAVITY
 from wl_envs.robot.params import LEGS
@@ -55,11 +55,16 @@ def contact_frame(nlp: NlpFormulation, i: int, j: int, fraction: float, time, x,
     if key not in nlp.cache:
         n, _ = nlp.normal_at(x, y)
         yaw = nlp.base_pose_at(time, nlp.time_window(i, j, fraction, fraction))[1][2]
-        d = ca.vertcat(ca.cos(yaw), ca.sin(yaw), 0)
-        lateral = ca.cross(n, d)
-        lateral = lateral / ca.norm_2(lateral)
-        nlp.cache[key] = (n, lateral, ca.cross(lateral, n))
+        nlp.cache[key] = _frame(n, yaw)
     return nlp.cache[key]
+
+
+def _frame(n, yaw) -> tuple:
+    """(normal, lateral, rolling) unit vectors for the terrain normal `n` and the heading `yaw`."""
+    d = ca.vertcat(ca.cos(yaw), ca.sin(yaw), 0)
+    lateral = ca.cross(n, d)
+    lateral = lateral / ca.norm_2(lateral)
+    return n, lateral, ca.cross(lateral, n)
 
 
 def _contact_midpoints(nlp: NlpFormulation, i: int) -> Iterator[tuple]:
@@ -78,22 +83,31 @@ def dynamics(nlp: NlpFormulation) -> None:
     `ControlModel`'s body, as the MPC's (`controllers.mpc`): its composite inertia about the CoM
     c = r + R c_B, the moments of the contact forces about c; the base acceleration stands for the
     CoM's (the MPC's approximation: they differ by the rotation of c_B, 6.9 cm long)."""
-    m, inertia_B, scale = nlp.mass, nlp.inertia, nlp.mass * STANDARD_GRAVITY
+    body = np.r_[nlp.mass, nlp.inertia.ravel(), nlp.com_B]
     for t in nlp.grid(nlp.config.dynamics_dt):
-        pos, _, acc, eul, erate, eacc = nlp.base_at(t)
-        R = rotation_matrix(eul)
-        com = pos + R @ nlp.com_B
-        total_f, total_tau = 0, 0
-        for i in range(len(LEGS)):
-            f = nlp.wheel_force_at(i, t, window=(t, t))
-            p, _, _ = nlp.wheel_motion_at(i, t, window=(t, t))
-            total_f = total_f + f
-            total_tau = total_tau + ca.cross(p - com, f)
-        omega, domega = nlp.angular_velocity(eul, erate, eacc)
-        inertia_W = R @ inertia_B @ R.T
-        linear = m * acc - total_f - m * GRAVITY_W
-        angular = inertia_W @ domega + ca.cross(omega, inertia_W @ omega) - total_tau
-        nlp.add("dynamics", ca.vertcat(linear / scale, angular / (0.3 * scale)), 0.0, 0.0, t)
+        forces = ca.horzcat(*(nlp.wheel_force_at(i, t, window=(t, t)) for i in range(len(LEGS))))
+        points = ca.horzcat(*(nlp.wheel_motion_at(i, t, window=(t, t))[0] for i in range(len(LEGS))))
+        (rows,) = nlp.kernels("dynamics", lambda *a: _dynamics_point(nlp, *a), [*nlp.base_at(t), forces, points, body])
+        nlp.add("dynamics", rows, 0.0, 0.0, t)
+
+
+def _dynamics_point(nlp, pos, vel, acc, eul, erate, eacc, forces, points, body):
+    """The dynamics rows at one point: the base state, the wheels' forces and contact points
+    (columns), the body's (mass, inertia (row-major), CoM offset)."""
+    m, inertia_B, com_B = body[0], ca.reshape(body[1:10], 3, 3).T, body[10:13]
+    scale = m * STANDARD_GRAVITY
+    R = rotation_matrix(eul)
+    com = pos + R @ com_B
+    total_f, total_tau = 0, 0
+    for i in range(len(LEGS)):
+        f, p = forces[:, i], points[:, i]
+        total_f = total_f + f
+        total_tau = total_tau + ca.cross(p - com, f)
+    omega, domega = nlp.angular_velocity(eul, erate, eacc)
+    inertia_W = R @ inertia_B @ R.T
+    linear = m * acc - total_f - m * GRAVITY_W
+    angular = inertia_W @ domega + ca.cross(omega, inertia_W @ omega) - total_tau
+    return ca.vertcat(linear / scale, angular / (0.3 * scale))
 
 
 def base_continuity(nlp: NlpFormulation) -> None:
@@ -287,46 +301,62 @@ def wheel_clearance(nlp: NlpFormulation) -> None:
 
 def joint_speed_terms(nlp: NlpFormulation) -> list:
     """Per point of the `joint_speed` family (see there): (leg rates (HAA, HFE, KFE) [rad/s], the
-    wheel's rolling speed [m/s], the point's time [s]) as casadi expressions, built once per NLP."""
+    wheel's rolling speed [m/s], the point's time [s]) as casadi expressions, built once per NLP
+    (one kernel for the contact points, one for the swing points: `planners.to.kernels`)."""
     if "joint_speed_terms" in nlp.cache:
         return nlp.cache["joint_speed_terms"]
-    robot, out = nlp.robot, []
+    out = []
     for i, leg in enumerate(LEGS):
-        geom = leg_geometry(robot, leg)
+        geom = leg_geometry(nlp.robot, leg)
+        geometry = np.r_[geom.haa_B, geom.signs, geom.x0, geom.z0, geom.d, geom.l1, geom.l2]
         P, V = nlp.motion[i]
         for poly in nlp.motion_polys(i):
             k, d = poly.node, poly.duration
             contact = nlp.wheels[i].contact[poly.phase]
             points = nlp.config.joint_speed_points_contact if contact else nlp.config.joint_speed_points_swing
+            first = poly.node - poly.index  # the phase's first node
+            ends = ca.horzcat(P[first], P[first + poly.count])  # lift-off and touch-down (a swing's normals)
             for f in points if k else (0.0, *points):
-                p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
                 # the phase fraction written as the other families write it (their frames are cached by it)
                 frac = {0.0: poly.f0, 0.5: 0.5 * (poly.f0 + poly.f1), 1.0: poly.f1}.get(
                     f, poly.f0 + f * (poly.f1 - poly.f0)
                 )
                 time = poly.start + f * d
-                pos, eul, vel, erate = nlp.base_state_at(time, nlp.time_window(i, poly.phase, frac, frac))
-                R = rotation_matrix(eul)
-                if contact:
-                    n, _ = nlp.normal_at(p[0], p[1])
-                else:  # as the IK: the lift-off normal turning into the touch-down normal
-                    first = poly.node - poly.index
-                    lift, _ = nlp.normal_at(P[first][0], P[first][1])
-                    touch, _ = nlp.normal_at(P[first + poly.count][0], P[first + poly.count][1])
-                    n = (1 - frac) * lift + frac * touch
-                    n = n / ca.norm_2(n)
-                rel = R.T @ (p + robot.wheel_radius * n - pos)
-                omega_B = R.T @ (euler_rates_matrix(eul) @ erate)
-                v_rel = R.T @ (v - vel) - ca.cross(omega_B, rel)
-                rates = ca.vertcat(*leg_joint_rates(rel - geom.haa_B, v_rel, geom, ca.sqrt, ca.fmax))
-                if contact:
-                    _, _, roll = contact_frame(nlp, i, poly.phase, frac, time, p[0], p[1])
-                    rolling = ca.dot(v, roll)
-                else:
-                    rolling = ca.dot(vel, ca.vertcat(ca.cos(eul[2]), ca.sin(eul[2]), 0))
+                state = nlp.base_state_at(time, nlp.time_window(i, poly.phase, frac, frac))
+                rates, rolling = nlp.kernels(
+                    "joint_speed_contact" if contact else "joint_speed_swing",
+                    lambda *a, contact=contact: _joint_speed_point(nlp, contact, *a),
+                    [P[k], V[k], P[k + 1], V[k + 1], d, f, *state, ends, frac, geometry],
+                )
                 out.append((rates, rolling, time))
     nlp.cache["joint_speed_terms"] = out
     return out
+
+
+def _joint_speed_point(nlp, contact, x0, v0, x1, v1, d, f, pos, eul, vel, erate, ends, frac, geometry):
+    """One `joint_speed` point's (leg rates, rolling speed): the contact point at `f` of the
+    polynomial (x0, v0) -> (x1, v1) of duration `d`, the base state there, the phase's end points
+    `ends` and the point's phase fraction `frac` (a swing's normal), the leg's `geometry`."""
+    geom = LegGeometry(geometry[0:3], (geometry[3], geometry[4]), *(geometry[k] for k in range(5, 10)))
+    p, v, _ = hermite(x0, v0, x1, v1, d, f * d)
+    R = rotation_matrix(eul)
+    if contact:
+        n, _ = nlp.normal_at(p[0], p[1])
+    else:  # as the IK: the lift-off normal turning into the touch-down normal
+        lift, _ = nlp.normal_at(ends[0, 0], ends[1, 0])
+        touch, _ = nlp.normal_at(ends[0, 1], ends[1, 1])
+        n = (1 - frac) * lift + frac * touch
+        n = n / ca.norm_2(n)
+    rel = R.T @ (p + nlp.robot.wheel_radius * n - pos)
+    omega_B = R.T @ (euler_rates_matrix(eul) @ erate)
+    v_rel = R.T @ (v - vel) - ca.cross(omega_B, rel)
+    rates = ca.vertcat(*leg_joint_rates(rel - geom.haa_B, v_rel, geom, ca.sqrt, ca.fmax))
+    if contact:
+        _, _, roll = _frame(n, eul[2])
+        rolling = ca.dot(v, roll)
+    else:
+        rolling = ca.dot(vel, ca.vertcat(ca.cos(eul[2]), ca.sin(eul[2]), 0))
+    return rates, rolling
 
 
 def joint_speed(nlp: NlpFormulation) -> None:

@@ -31,6 +31,7 @@ import numpy as np
 
 from planners.to.constraints import CONSTRAINTS
 from planners.to.costs import COSTS
+from planners.to.kernels import Kernels
 from planners.to.splines import active, euler_rates_matrix, hermite, piecewise
 from planners.to.variables import VariableLayout
 from wl_envs.constants import STANDARD_GRAVITY
@@ -246,6 +247,12 @@ class NlpFormulation:
     (w, t) -> sampled motion, used for the output and the feasibility check). `model` is what the
     plan believes of the robot (`wl_envs.robot.control_model.ControlModel`: its mass, composite
     inertia and CoM, and friction, as the MPC's); default: the robot with the terrain's friction.
+
+    `symbols` is the symbols' type: ``casadi.SX`` (default: every point's arithmetic inlined into
+    one scalar graph, which IPOPT's setup differentiates) or ``casadi.MX`` (the same rows, with
+    the per-point kernels of `kernels` kept as calls: TrotForward lifted, 35 k graph nodes instead
+    of 253 k; not used by `plan` yet: casadi's MX derivatives of per-point calls are slower to set
+    up and to evaluate than the SX ones, see `benchmarks/to_profile.py`).
     """
 
     def __init__(
@@ -256,6 +263,7 @@ class NlpFormulation:
         guess,
         config: TOConfig,
         model: ControlModel | None = None,
+        symbols: type = ca.SX,
     ):
         unknown = set(config.constraints) - set(ALL_CONSTRAINTS)
         if unknown:
@@ -277,10 +285,14 @@ class NlpFormulation:
         self.nominal_contact_B = [
             robot.nominal_wheel_centre_B(leg) - np.array([0, 0, robot.wheel_radius]) for leg in LEGS
         ]
-        self.layout = VariableLayout()
+        if symbols not in (ca.SX, ca.MX):
+            raise ConfigError(f"symbols must be casadi.SX or casadi.MX, got {symbols!r}")
+        self.layout = VariableLayout(symbols=symbols)
+        self.kernels = Kernels()
         self._grad_h = None
         self.cache: dict = {}  # expressions shared by constraint families (contact frames)
         self._lifted_states: dict = {}  # by time expression: the lifted base states (`base_state_at`)
+        self._lift_starts: list[tuple[str, object]] = []  # (block, expression) whose x0 is set at the end
         self._omega_fn = None
         self._rows: list[tuple[ca.SX, np.ndarray, np.ndarray, str]] = []
         self._row_times: list[tuple[object, int]] = []
@@ -293,8 +305,9 @@ class NlpFormulation:
         for name, weight in config.costs.items():
             if weight:
                 self._cost = self._cost + weight * COSTS[name](self)
+        self._set_lift_starts()
         self.w = self.layout.symbol
-        self.g = ca.vertcat(*(r[0] for r in self._rows)) if self._rows else ca.SX(0, 1)
+        self.g = ca.vertcat(*(r[0] for r in self._rows)) if self._rows else symbols(0, 1)
         self.lbg = np.concatenate([r[1] for r in self._rows]) if self._rows else np.zeros(0)
         self.ubg = np.concatenate([r[2] for r in self._rows]) if self._rows else np.zeros(0)
         self.g_families = [r[3] for r in self._rows for _ in range(r[0].numel())]
@@ -517,24 +530,12 @@ class NlpFormulation:
 
     def base_pose_at(self, t, window: tuple[float, float], with_velocity: bool = False):
         """Base (position, Euler angles[, velocity]) at a symbolic time known to lie in `window`."""
-        if self._lifted(t):
-            pos, eul, vel, _ = self.base_state_at(t, window)
-            return (pos, eul, vel) if with_velocity else (pos, eul)
-        P, V, E, R = self.base_nodes
-        lo, hi = window
-        ks = [k for k in range(self.n_base) if (k + 1) * self.base_dt >= lo and k * self.base_dt <= hi]
-        pos = eul = vel = 0
-        for k in ks:
-            start, end = k * self.base_dt, (k + 1) * self.base_dt
-            on = 1 if len(ks) == 1 else active(t, start, end, open_end=k == self.n_base - 1)
-            p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], self.base_dt, t - start)
-            e, _, _ = hermite(E[k], R[k], E[k + 1], R[k + 1], self.base_dt, t - start)
-            pos, eul, vel = pos + on * p, eul + on * e, vel + on * v
+        pos, eul, vel, _ = self.base_state_at(t, window)
         return (pos, eul, vel) if with_velocity else (pos, eul)
 
     def _lifted(self, t) -> bool:
         """Whether the base state at `t` is an auxiliary variable (`TOConfig.lift_base_states`)."""
-        return self.config.lift_base_states and isinstance(t, ca.SX) and not t.is_constant()
+        return self.config.lift_base_states and isinstance(t, (ca.SX, ca.MX)) and not t.is_constant()
 
     def base_state_at(self, t, window: tuple[float, float]):
         """Base (position, Euler angles, velocity, Euler-angle rates) at a symbolic time known to
@@ -545,26 +546,44 @@ class NlpFormulation:
         key = str(t)
         if key not in self._lifted_states:
             expr = ca.vertcat(*self._base_state_expr(t, window))
-            so_far = ca.Function("lift_start", [self.layout.symbol], [expr])  # of the base and switch blocks
-            x0 = np.asarray(so_far(self.layout.vector("x0"))).ravel()
-            z = self.layout.add(f"base_state_{len(self._lifted_states)}", (12,), x0)
+            name = f"base_state_{len(self._lifted_states)}"
+            z = self.layout.add(name, (12,), np.zeros(12))
+            self._lift_starts.append((name, expr))
             self.add("base_lift", z - expr, 0.0, 0.0, t)
             self._lifted_states[key] = (z[0:3], z[3:6], z[6:9], z[9:12])
         return self._lifted_states[key]
 
+    def _set_lift_starts(self) -> None:
+        """The lifted base states' initial values: the base splines' at the initial point (their
+        expressions involve the base and switch blocks only)."""
+        if not self._lift_starts:
+            return
+        values = ca.Function("lift_start", [self.layout.symbol], [ca.vertcat(*(e for _, e in self._lift_starts))])
+        x0 = np.asarray(values(self.layout.vector("x0"))).ravel()
+        for k, (name, _) in enumerate(self._lift_starts):
+            self.layout.blocks[name].x0 = x0[12 * k : 12 * (k + 1)].copy()
+
     def _base_state_expr(self, t, window: tuple[float, float]):
-        """`base_state_at` as an expression of the base nodes."""
+        """`base_state_at` as an expression of the base nodes: the spline's candidate polynomials
+        in `window`, the active one selected by 0/1 factors (one kernel per candidate count)."""
         P, V, E, R = self.base_nodes
         lo, hi = window
         ks = [k for k in range(self.n_base) if (k + 1) * self.base_dt >= lo and k * self.base_dt <= hi]
-        pos = eul = vel = erate = 0
-        for k in ks:
-            start, end = k * self.base_dt, (k + 1) * self.base_dt
-            on = 1 if len(ks) == 1 else active(t, start, end, open_end=k == self.n_base - 1)
-            p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], self.base_dt, t - start)
-            e, de, _ = hermite(E[k], R[k], E[k + 1], R[k + 1], self.base_dt, t - start)
-            pos, eul, vel, erate = pos + on * p, eul + on * e, vel + on * v, erate + on * de
-        return pos, eul, vel, erate
+        nodes = [ca.horzcat(*X[ks[0] : ks[-1] + 2]) for X in (P, V, E, R)]
+        bounds = np.array([k * self.base_dt for k in ks] + [(ks[-1] + 1) * self.base_dt])
+        n, open_end, dt = len(ks), ks[-1] == self.n_base - 1, self.base_dt
+
+        def state(P, V, E, R, t, bounds):
+            pos = eul = vel = erate = 0
+            for j in range(n):
+                start, end = bounds[j], bounds[j + 1]
+                on = 1 if n == 1 else active(t, start, end, open_end=open_end and j == n - 1)
+                p, v, _ = hermite(P[:, j], V[:, j], P[:, j + 1], V[:, j + 1], dt, t - start)
+                e, de, _ = hermite(E[:, j], R[:, j], E[:, j + 1], R[:, j + 1], dt, t - start)
+                pos, eul, vel, erate = pos + on * p, eul + on * e, vel + on * v, erate + on * de
+            return pos, eul, vel, erate
+
+        return self.kernels(f"base_state_{n}_{int(open_end)}", state, [*nodes, t, bounds])
 
     def wheel_motion_at(self, i: int, t, window=None):
         """(pos, vel, acc) of wheel i's contact point at time t."""
@@ -585,21 +604,30 @@ class NlpFormulation:
     def _piecewise_subset(self, t, polys, nodes, derivs):
         """The spline at t among the candidate polynomials: the active one's nodes, start and
         duration are selected by 0/1 factors, then one cubic is evaluated (zero if none is
-        active). The spline's final polynomial has no upper end (see `piecewise`)."""
+        active). The spline's final polynomial has no upper end (see `piecewise`). One kernel per
+        candidate count and open-ended flags."""
         if not polys:  # certainly outside the spline here (a force in a swing)
-            zero = ca.SX.zeros(nodes[0].shape)
+            zero = type(nodes[0]).zeros(nodes[0].shape)
             return zero, zero, zero
-        x0 = v0 = x1 = v1 = start = 0
-        duration, any_active = 0, 0
-        for poly in polys:
-            k = poly.node
-            on = active(t, poly.start, poly.end, open_end=k + 2 == len(nodes))
-            x0, v0 = x0 + on * nodes[k], v0 + on * derivs[k]
-            x1, v1 = x1 + on * nodes[k + 1], v1 + on * derivs[k + 1]
-            start, duration, any_active = start + on * poly.start, duration + on * poly.duration, any_active + on
-        # a time outside every candidate has no active polynomial: evaluate a dummy unit cubic of zeros
-        duration = duration + (1 - any_active)
-        return hermite(x0, v0, x1, v1, duration, t - start)
+        open_end = tuple(poly.node + 2 == len(nodes) for poly in polys)
+        ends = ((nodes, 0), (derivs, 0), (nodes, 1), (derivs, 1))
+        columns = [ca.horzcat(*(X[poly.node + d] for poly in polys)) for X, d in ends]
+        times = [ca.horzcat(*(getattr(poly, a) for poly in polys)) for a in ("start", "end", "duration")]
+
+        def select(x0s, v0s, x1s, v1s, starts, ends, durations, t):
+            x0 = v0 = x1 = v1 = start = 0
+            duration, any_active = 0, 0
+            for k, last in enumerate(open_end):
+                on = active(t, starts[k], ends[k], open_end=last)
+                x0, v0 = x0 + on * x0s[:, k], v0 + on * v0s[:, k]
+                x1, v1 = x1 + on * x1s[:, k], v1 + on * v1s[:, k]
+                start, duration, any_active = start + on * starts[k], duration + on * durations[k], any_active + on
+            # a time outside every candidate has no active polynomial: evaluate a dummy unit cubic of zeros
+            duration = duration + (1 - any_active)
+            return hermite(x0, v0, x1, v1, duration, t - start)
+
+        name = "spline_" + "".join("1" if last else "0" for last in open_end)
+        return self.kernels(name, select, [*columns, *times, t])
 
     def in_contact_at(self, i: int, t):
         """1 where wheel i is in a contact phase at time t, else 0."""
@@ -635,7 +663,7 @@ class NlpFormulation:
         motion they constrain is (a number or an expression of the switch times: the point's
         time, or the end of the interval a row stands for; None: the whole motion), for
         `row_times`."""
-        expr = ca.vec(ca.SX(expr)) if not isinstance(expr, ca.SX) else ca.vec(expr)
+        expr = ca.vec(expr) if isinstance(expr, (ca.SX, ca.MX)) else ca.vec(self.layout.symbols(expr))
         n = expr.numel()
         self._rows.append(
             (
@@ -653,14 +681,15 @@ class NlpFormulation:
         phases); NaN for rows about the whole motion. A re-plan from time t releases the rows
         before t (`planners.replan`). Kept beside the NLP: its expression graph is unchanged."""
         if self._row_time_fn is None:
-            expanded = [ca.repmat(ca.SX(t), n, 1) for t, n in self._row_times]
-            times = ca.vertcat(*expanded) if expanded else ca.SX(0, 1)
+            symbols = self.layout.symbols
+            expanded = [ca.repmat(t if isinstance(t, symbols) else symbols(t), n, 1) for t, n in self._row_times]
+            times = ca.vertcat(*expanded) if expanded else symbols(0, 1)
             self._row_time_fn = ca.Function("row_times", [self.w], [times])
         return np.asarray(self._row_time_fn(np.asarray(w, float))).ravel()
 
     # -- sampling ----------------------------------------------------------------------------------
     def _sampler(self) -> ca.Function:
-        t = ca.SX.sym("t")
+        t = self.layout.symbols.sym("t")
         P, V, E, R = self.base_nodes
         bounds = [k * self.base_dt for k in range(self.n_base + 1)]
         pos, vel, acc = piecewise(t, bounds, P, V)

@@ -20,7 +20,7 @@ class Block:
     name: str
     shape: tuple[int, ...]
     start: int
-    symbol: ca.SX
+    symbol: ca.SX | ca.MX
     lb: np.ndarray
     ub: np.ndarray
     x0: np.ndarray
@@ -40,13 +40,16 @@ class VariableLayout:
 
     blocks: dict[str, Block] = field(default_factory=dict)
     size: int = 0
+    symbols: type = ca.SX
+    """The symbols' type: ``casadi.SX`` (scalar graphs) or ``casadi.MX`` (the kernels stay calls:
+    `planners.to.kernels`)."""
 
-    def add(self, name: str, shape: tuple[int, ...], x0, lb=-np.inf, ub=np.inf) -> ca.SX:
+    def add(self, name: str, shape: tuple[int, ...], x0, lb=-np.inf, ub=np.inf):
         """Add a block; returns its symbol shaped (rows, cols) for 2-D shapes, a column otherwise."""
         if name in self.blocks:
             raise ValueError(f"variable block {name!r} exists")
         n = int(np.prod(shape))
-        sym = ca.SX.sym(name, n)
+        sym = self.symbols.sym(name, n)
         full = np.broadcast_to
         block = Block(
             name,
@@ -61,14 +64,14 @@ class VariableLayout:
         self.size += n
         return sym
 
-    def rows(self, name: str) -> list[ca.SX]:
+    def rows(self, name: str) -> list:
         """The block's symbol split into rows of its last dimension (e.g. nodes of a 3-D spline)."""
         block = self.blocks[name]
         width = block.shape[-1]
         return [block.symbol[k * width : (k + 1) * width] for k in range(block.size // width)]
 
     @property
-    def symbol(self) -> ca.SX:
+    def symbol(self):
         return ca.vertcat(*(b.symbol for b in self.blocks.values()))
 
     def vector(self, attr: str) -> np.ndarray:

@@ -134,6 +134,30 @@ def test_lifted_base_states_are_the_same_nlp(short_trot):
     assert np.abs(lifted.trajectory.base_pos - short_trot.trajectory.base_pos).max() <= 1e-3
     assert np.abs(lifted.trajectory.wheel_pos - short_trot.trajectory.wheel_pos).max() <= 1e-3
 
+@pytest.mark.parametrize(("name", "lift"), [("Stairs", False), ("TrotForward", True)])
+def test_kernel_calls_in_mx_are_the_same_nlp(params, name, lift):
+    """Built on MX symbols, the per-point kernels (`planners.to.kernels`) stay calls of shared
+    Functions instead of being inlined: the same cost and rows at two points (the initial one and
+    a perturbed one), on a graph several times smaller."""
+    scenario = make_scenario(name)
+    guess, schedule = heuristic_guess(scenario, params, params.total_mass)
+    config = TOConfig(lift_base_states=lift)
+    sx = NlpFormulation(scenario, params, schedule, guess, config)
+    mx = NlpFormulation(scenario, params, schedule, guess, config, symbols=ca.MX)
+    assert len(mx.kernels) >= 8
+    f_sx, f_mx = (ca.Function("fg", [n.w], [n.f, n.g]) for n in (sx, mx))
+    assert f_mx.n_nodes() * 4 <= f_sx.n_nodes()
+    rng = np.random.default_rng(0)
+    w0 = np.clip(sx.w0, sx.lbw, sx.ubw)
+    for w in (w0, np.clip(w0 + 0.01 * rng.standard_normal(w0.size), sx.lbw, sx.ubw)):
+        for a, b in zip(f_sx(w), f_mx(w), strict=True):
+            assert np.abs(np.asarray(a) - np.asarray(b)).max() <= 1e-12
+    np.testing.assert_array_equal(sx.lbg, mx.lbg)
+    np.testing.assert_array_equal(sx.ubw, mx.ubw)
+    with pytest.raises(ConfigError, match=r"casadi\.SX or casadi\.MX"):
+        NlpFormulation(scenario, params, schedule, guess, config, symbols=float)
+
+
 def test_goal_sensitivity_predicts_a_nearby_solution(short_trot):
     """The first-order prediction w + dw/dp dp of the solution for a goal moved by dp (4 mm,
     -3 mm, 5 mrad) is much closer to that solution than w itself."""
