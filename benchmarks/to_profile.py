@@ -15,7 +15,16 @@
    solve, iterations, status (or why it is unavailable), and whether the plan passes the fine-grid
    check.
 
-Writes ``results/to_profile.json`` and ``results/to_profile.md``. About 5 min on one core for
+4. **Kernels** (`planners.to.kernels`), the per-point Functions the rows are built of, with the
+   lifted base states: per kernel, its calls, inputs, outputs and graph nodes, and its local
+   derivatives (the Jacobian of its outputs and the Hessian of a weighted sum of them in its own
+   inputs, what a TOWR-like assembly of the NLP's derivatives from its points needs): their graph
+   size and generation time, and one evaluation at every calling point in casadi's virtual
+   machine and compiled (all kernels in one C file, ``gcc -O1``; its compile time). And the
+   same NLP on MX symbols, the kernels left as calls, solved as `plan` solves: its graph, setup,
+   solve and the size of casadi's Hessian graph.
+
+Writes ``results/to_profile.json`` and ``results/to_profile.md``. About 6 min on one core for
 TrotForward. Run: ``python benchmarks/to_profile.py [--scenario TrotForward] [--out results]``.
 """
 
@@ -24,6 +33,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -106,6 +117,77 @@ def family_breakdown(nlp: NlpFormulation) -> list[dict]:
             }
         )
     return rows
+
+
+def kernel_breakdown(name: str, workdir: Path) -> dict:
+    """Section 4: the kernels of `name`'s lifted NLP and their local derivatives, and its MX build."""
+    nlp = build(name, lift_base_states=True)
+    rows, mapped = [], []
+    for (kernel, _), function in nlp.row_kernels:
+        calls = nlp.kernels.calls[(kernel, _)]
+        inputs = function.sx_in()
+        x = ca.vertcat(*(ca.vec(a) for a in inputs))
+        outputs = ca.vertcat(*(ca.vec(o) for o in function.call(inputs)))
+        lam = ca.SX.sym("lam", outputs.numel())
+        t0 = time.perf_counter()
+        hessian, _ = ca.hessian(ca.dot(lam, outputs), x)
+        local = ca.Function(f"d_{kernel}", [*inputs, lam], [ca.triu(hessian), ca.jacobian(outputs, x)])
+        generation = time.perf_counter() - t0
+        batch = local.map(calls)
+        args = [np.random.default_rng(0).random(batch.size_in(k)) for k in range(batch.n_in())]
+        t0 = time.perf_counter()
+        for _ in range(5):
+            batch(*args)
+        vm = (time.perf_counter() - t0) / 5
+        mapped.append((batch, args))
+        rows.append(
+            {
+                "kernel": kernel,
+                "calls": calls,
+                "inputs": int(x.numel()),
+                "outputs": int(outputs.numel()),
+                "graph_nodes": int(function.n_nodes()),
+                "derivative_graph_nodes": int(local.n_nodes()),
+                "generation_s": generation,
+                "vm_all_calls_s": vm,
+            }
+        )
+    # every kernel's local derivatives at every calling point, compiled into one library
+    generator = ca.CodeGenerator("to_kernels.c")
+    for batch, _ in mapped:
+        generator.add(batch)
+    source = Path(generator.generate(str(workdir) + os.sep))
+    t0 = time.perf_counter()
+    subprocess.run(["gcc", "-fPIC", "-shared", "-O1", str(source), "-o", str(workdir / "to_kernels.so")], check=True)
+    compile_s = time.perf_counter() - t0
+    for row, (batch, args) in zip(rows, mapped, strict=True):
+        compiled = ca.external(batch.name(), str(workdir / "to_kernels.so"))
+        t0 = time.perf_counter()
+        for _ in range(20):
+            compiled(*args)
+        row["compiled_all_calls_s"] = (time.perf_counter() - t0) / 20
+    report = {"kernels": rows, "compile_s": compile_s, "source_mb": source.stat().st_size / 1e6}
+    # the same NLP on MX symbols
+    t0 = time.perf_counter()
+    scenario, robot = make_scenario(name), default_robot_params()
+    guess, schedule = to_solver._guess(scenario, robot, robot.total_mass, None)
+    mx = NlpFormulation(
+        scenario, robot, schedule, guess, nlp.config, ControlModel(robot, scenario.terrain.friction), symbols=ca.MX
+    )
+    report["mx_graph_build_s"] = time.perf_counter() - t0
+    report["sx_graph_nodes"] = int(ca.Function("fg", [nlp.w], [nlp.f, nlp.g]).n_nodes())
+    report["mx_graph_nodes"] = int(ca.Function("fg", [mx.w], [mx.f, mx.g]).n_nodes())
+    t0 = time.perf_counter()
+    solver = ca.nlpsol("to", "ipopt", {"x": mx.w, "f": mx.f, "g": mx.g}, to_solver._options(mx.config))
+    report["mx_setup_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    solver(x0=to_solver._initial_point(mx, None), lbx=mx.lbw, ubx=mx.ubw, lbg=mx.lbg, ubg=mx.ubg)
+    report["mx_solve_s"] = time.perf_counter() - t0
+    st = solver.stats()
+    report["mx_status"], report["mx_iterations"] = st["return_status"], int(st["iter_count"])
+    report["mx_hessian_s"] = float(st.get("t_wall_nlp_hess_l", 0.0))
+    report["mx_hessian_graph_nodes"] = int(solver.get_function("nlp_hess_l").n_nodes())
+    return report
 
 
 def solver_variant(nlp: NlpFormulation, linear_solver: str, hessian: str, overrides: dict) -> dict:
@@ -195,6 +277,37 @@ def markdown(report: dict) -> str:
             f"{head} {r['status']} | {r['setup_s']:.1f} | {r['solve_s']:.2f} | {r['iterations']} | "
             f"{r['functions_s']:.2f} | {r['ipopt_and_linear_solver_s']:.2f} | {check} |"
         )
+    k = report.get("kernels")
+    if k:
+        lines += [
+            "",
+            "## Kernels (lifted base states)",
+            "",
+            "| kernel | calls | inputs | outputs | graph nodes | local derivatives: nodes | generation [ms] "
+            "| all calls, VM [ms] | all calls, compiled [ms] |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in k["kernels"]:
+            lines.append(
+                f"| {r['kernel']} | {r['calls']} | {r['inputs']} | {r['outputs']} | {r['graph_nodes']:,} | "
+                f"{r['derivative_graph_nodes']:,} | {1000 * r['generation_s']:.0f} | "
+                f"{1000 * r['vm_all_calls_s']:.2f} | {1000 * r['compiled_all_calls_s']:.2f} |"
+            )
+        total = {key: sum(r[key] for r in k["kernels"]) for key in ("generation_s", "vm_all_calls_s")}
+        compiled = sum(r["compiled_all_calls_s"] for r in k["kernels"])
+        lines += [
+            f"| all | {sum(r['calls'] for r in k['kernels'])} | | | | | {1000 * total['generation_s']:.0f} | "
+            f"{1000 * total['vm_all_calls_s']:.2f} | {compiled * 1000:.2f} |",
+            "",
+            f"Compiling every kernel's local derivatives: {k['source_mb']:.1f} MB of C, {k['compile_s']:.1f} s "
+            "(gcc -O1).",
+            "",
+            f"The same NLP on MX symbols, the kernels left as calls: {k['mx_graph_nodes']:,} graph nodes "
+            f"(SX: {k['sx_graph_nodes']:,}), built in {k['mx_graph_build_s']:.1f} s; IPOPT setup "
+            f"{k['mx_setup_s']:.1f} s, solve {k['mx_solve_s']:.2f} s ({k['mx_status']}, {k['mx_iterations']} "
+            f"iterations, Hessian evaluations {k['mx_hessian_s']:.2f} s), casadi's Hessian graph "
+            f"{k['mx_hessian_graph_nodes']:,} nodes.",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -219,6 +332,9 @@ def main(argv=None) -> int:
         variant_nlp = build(args.scenario, **overrides) if overrides else nlp
         report["variants"].append(solver_variant(variant_nlp, linear_solver, hessian, overrides))
         print(json.dumps(report["variants"][-1]), flush=True)
+    with tempfile.TemporaryDirectory() as workdir:
+        report["kernels"] = kernel_breakdown(args.scenario, Path(workdir))
+    print(json.dumps({k: v for k, v in report["kernels"].items() if k != "kernels"}), flush=True)
     md = markdown(report)
     out = Path(args.out)
     atomic_write(out / "to_profile.json", json.dumps(report, indent=2) + "\n")

@@ -137,12 +137,19 @@ def kinematic_range(nlp: NlpFormulation) -> None:
             if k == 0:
                 fractions = (0.0, *fractions)
             for f in fractions:
-                p, _, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
                 frac = poly.f0 + f * (poly.f1 - poly.f0)
                 time = poly.start + f * d
                 pos, eul = nlp.base_pose_at(time, nlp.time_window(i, poly.phase, frac, frac))
-                rel = rotation_matrix(eul).T @ (p - pos) - nlp.nominal_contact_B[i]
+                args = [P[k], V[k], P[k + 1], V[k + 1], d, f, pos, eul, nlp.nominal_contact_B[i]]
+                (rel,) = nlp.kernels("kinematic_range", _box_offset, args)
                 nlp.add("kinematic_range", rel, low, high, time)
+
+
+def _box_offset(x0, v0, x1, v1, d, f, pos, eul, nominal):
+    """The contact point at `f` of the polynomial (x0, v0) -> (x1, v1) of duration `d`, in the base
+    frame (base at `pos`, `eul`), minus its `nominal` position."""
+    p, _, _ = hermite(x0, v0, x1, v1, d, f * d)
+    return rotation_matrix(eul).T @ (p - pos) - nominal
 
 
 def terrain(nlp: NlpFormulation) -> None:
@@ -223,11 +230,17 @@ def hip_torque(nlp: NlpFormulation) -> None:
         haa_B, hfe_B = nlp.robot.hip_joints_B(leg)
         for j, node, fnode, time, frac in contact_nodes(nlp, i):
             pos, eul = nlp.base_pose_at(time, nlp.time_window(i, j, frac, frac))
-            R = rotation_matrix(eul)
-            f = F[fnode]
-            tau_haa = ca.dot(R[:, 0], ca.cross(P[node] - (pos + R @ haa_B), f))
-            tau_hfe = ca.dot(R[:, 1], ca.cross(P[node] - (pos + R @ hfe_B), f))
-            nlp.add("hip_torque", ca.vertcat(tau_haa, tau_hfe) / limit, -1.0, 1.0, time)
+            (rows,) = nlp.kernels("hip_torque", _hip_torques, [P[node], F[fnode], pos, eul, haa_B, hfe_B])
+            nlp.add("hip_torque", rows / limit, -1.0, 1.0, time)
+
+
+def _hip_torques(p, f, pos, eul, haa_B, hfe_B):
+    """(HAA, HFE) torques [N m] of the force `f` at `p` about the joint axes (base x through
+    `haa_B`, base y through `hfe_B`; base at `pos`, `eul`)."""
+    R = rotation_matrix(eul)
+    tau_haa = ca.dot(R[:, 0], ca.cross(p - (pos + R @ haa_B), f))
+    tau_hfe = ca.dot(R[:, 1], ca.cross(p - (pos + R @ hfe_B), f))
+    return ca.vertcat(tau_haa, tau_hfe)
 
 
 def swing_clearance(nlp: NlpFormulation) -> None:

@@ -313,6 +313,7 @@ class NlpFormulation:
         self.g_families = [r[3] for r in self._rows for _ in range(r[0].numel())]
         self.f = self._cost
         self.w0, self.lbw, self.ubw = (self.layout.vector(a) for a in ("x0", "lb", "ub"))
+        self.row_kernels = list(self.kernels.items())  # those of the rows and the cost (not the sampler's)
         self.evaluate = self._sampler()
 
     # -- variables -----------------------------------------------------------------------------

@@ -40,6 +40,7 @@ class Kernels:
 
     def __init__(self):
         self._functions: dict[tuple, ca.Function] = {}
+        self.calls: dict[tuple, int] = {}  # per kernel (name, shapes): how many points call it
 
     def __call__(self, name: str, fn: Callable, args: Sequence) -> tuple:
         """`fn(*args)`'s outputs (a tuple), computed by the kernel `name`.
@@ -56,8 +57,13 @@ class Kernels:
             outputs = outputs if isinstance(outputs, (tuple, list)) else (outputs,)
             function = ca.Function(name, symbols, [ca.SX(o) for o in outputs])
             self._functions[key] = function
+        self.calls[key] = self.calls.get(key, 0) + 1
         result = function(*args)
         return result if isinstance(result, tuple) else (result,)
 
     def __len__(self) -> int:
         return len(self._functions)
+
+    def items(self):
+        """((name, argument shapes), Function) per kernel, in the order they were built."""
+        return self._functions.items()
