@@ -15,13 +15,14 @@ l = n x d / |n x d| with d = (cos yaw, sin yaw, 0) the base's heading, rolling d
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from functools import partial
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from planners.to.joint_speed import LegGeometry, leg_geometry, leg_joint_rates
-from planners.to.splines import euler_rates_matrix, hermite, rotation_matrix
+from planners.to.splines import euler_rates_matrix, hermite, rotation_matrix, select_spline
 from wl_envs.constants import FRICTION_FACETS, GRAVITY_W, STANDARD_GRAVITY
 from wl_envs.robot.params import LEGS
 
@@ -84,23 +85,36 @@ def dynamics(nlp: NlpFormulation) -> None:
     c = r + R c_B, the moments of the contact forces about c; the base acceleration stands for the
     CoM's (the MPC's approximation: they differ by the rotation of c_B, 6.9 cm long)."""
     body = np.r_[nlp.mass, nlp.inertia.ravel(), nlp.com_B]
+    points = []
     for t in nlp.grid(nlp.config.dynamics_dt):
-        forces = ca.horzcat(*(nlp.wheel_force_at(i, t, window=(t, t)) for i in range(len(LEGS))))
-        points = ca.horzcat(*(nlp.wheel_motion_at(i, t, window=(t, t))[0] for i in range(len(LEGS))))
-        (rows,) = nlp.kernels("dynamics", lambda *a: _dynamics_point(nlp, *a), [*nlp.base_at(t), forces, points, body])
+        candidates = [
+            (nlp._candidates(i, nlp.force_polys(i), t, t), nlp._candidates(i, nlp.motion_polys(i), t, t))
+            for i in range(len(LEGS))
+        ]
+        points.append((t, candidates))
+    pad = max(1, max(len(c) for _, wheels in points for pair in wheels for c in pair))
+    for t, candidates in points:
+        args = list(nlp.base_at(t))
+        for i, (force_polys, motion_polys) in enumerate(candidates):
+            args += nlp.selection_args(t, force_polys, *nlp.force[i], pad)
+            args += nlp.selection_args(t, motion_polys, *nlp.motion[i], pad)
+        (rows,) = nlp.kernels(f"dynamics_{pad}", lambda *a: _dynamics_point(nlp, *a), [*args, body], batch=True)
         nlp.add("dynamics", rows, 0.0, 0.0, t)
 
 
-def _dynamics_point(nlp, pos, vel, acc, eul, erate, eacc, forces, points, body):
-    """The dynamics rows at one point: the base state, the wheels' forces and contact points
-    (columns), the body's (mass, inertia (row-major), CoM offset)."""
+def _dynamics_point(nlp, pos, vel, acc, eul, erate, eacc, *wheels_and_body):
+    """The dynamics rows at one point: the base state, per wheel the `select_spline` arguments of
+    its force and of its contact point, and the body's (mass, inertia (row-major), CoM offset)."""
+    *wheels, body = wheels_and_body
     m, inertia_B, com_B = body[0], ca.reshape(body[1:10], 3, 3).T, body[10:13]
     scale = m * STANDARD_GRAVITY
     R = rotation_matrix(eul)
     com = pos + R @ com_B
     total_f, total_tau = 0, 0
+    n = len(wheels) // (2 * len(LEGS))
     for i in range(len(LEGS)):
-        f, p = forces[:, i], points[:, i]
+        f = select_spline(*wheels[2 * i * n : (2 * i + 1) * n])[0]
+        p = select_spline(*wheels[(2 * i + 1) * n : (2 * i + 2) * n])[0]
         total_f = total_f + f
         total_tau = total_tau + ca.cross(p - com, f)
     omega, domega = nlp.angular_velocity(eul, erate, eacc)
@@ -139,13 +153,24 @@ def kinematic_range(nlp: NlpFormulation) -> None:
             for f in fractions:
                 frac = poly.f0 + f * (poly.f1 - poly.f0)
                 time = poly.start + f * d
-                pos, eul = nlp.base_pose_at(time, nlp.time_window(i, poly.phase, frac, frac))
-                args = [P[k], V[k], P[k + 1], V[k + 1], d, f, pos, eul, nlp.nominal_contact_B[i]]
-                (rel,) = nlp.kernels("kinematic_range", _box_offset, args)
+                source, state, state_args = nlp.base_state_source(time, nlp.time_window(i, poly.phase, frac, frac))
+                args = [P[k], V[k], P[k + 1], V[k + 1], d, f, *state_args, nlp.nominal_contact_B[i]]
+                fn = _with_state(_box_offset, 6, len(state_args), state)
+                (rel,) = nlp.kernels(f"kinematic_range_{source}", fn, args, batch=True)
                 nlp.add("kinematic_range", rel, low, high, time)
 
 
-def _box_offset(x0, v0, x1, v1, d, f, pos, eul, nominal):
+def _with_state(point, before: int, n_state: int, state):
+    """`point` with the base state's arguments (after the first `before`) turned into the state
+    (`NlpFormulation.base_state_source`)."""
+
+    def fn(*args):
+        return point(*args[:before], *state(*args[before : before + n_state]), *args[before + n_state :])
+
+    return fn
+
+
+def _box_offset(x0, v0, x1, v1, d, f, pos, eul, vel, erate, nominal):
     """The contact point at `f` of the polynomial (x0, v0) -> (x1, v1) of duration `d`, in the base
     frame (base at `pos`, `eul`), minus its `nominal` position."""
     p, _, _ = hermite(x0, v0, x1, v1, d, f * d)
@@ -229,12 +254,14 @@ def hip_torque(nlp: NlpFormulation) -> None:
         P, F = nlp.motion[i][0], nlp.force[i][0]
         haa_B, hfe_B = nlp.robot.hip_joints_B(leg)
         for j, node, fnode, time, frac in contact_nodes(nlp, i):
-            pos, eul = nlp.base_pose_at(time, nlp.time_window(i, j, frac, frac))
-            (rows,) = nlp.kernels("hip_torque", _hip_torques, [P[node], F[fnode], pos, eul, haa_B, hfe_B])
+            source, state, state_args = nlp.base_state_source(time, nlp.time_window(i, j, frac, frac))
+            args = [P[node], F[fnode], *state_args, haa_B, hfe_B]
+            fn = _with_state(_hip_torques, 2, len(state_args), state)
+            (rows,) = nlp.kernels(f"hip_torque_{source}", fn, args, batch=True)
             nlp.add("hip_torque", rows / limit, -1.0, 1.0, time)
 
 
-def _hip_torques(p, f, pos, eul, haa_B, hfe_B):
+def _hip_torques(p, f, pos, eul, vel, erate, haa_B, hfe_B):
     """(HAA, HFE) torques [N m] of the force `f` at `p` about the joint axes (base x through
     `haa_B`, base y through `hfe_B`; base at `pos`, `eul`)."""
     R = rotation_matrix(eul)
@@ -335,11 +362,13 @@ def joint_speed_terms(nlp: NlpFormulation) -> list:
                     f, poly.f0 + f * (poly.f1 - poly.f0)
                 )
                 time = poly.start + f * d
-                state = nlp.base_state_at(time, nlp.time_window(i, poly.phase, frac, frac))
+                source, state, state_args = nlp.base_state_source(time, nlp.time_window(i, poly.phase, frac, frac))
+                point = partial(_joint_speed_point, nlp, contact)
                 rates, rolling = nlp.kernels(
-                    "joint_speed_contact" if contact else "joint_speed_swing",
-                    lambda *a, contact=contact: _joint_speed_point(nlp, contact, *a),
-                    [P[k], V[k], P[k + 1], V[k + 1], d, f, *state, ends, frac, geometry],
+                    f"joint_speed_{'contact' if contact else 'swing'}_{source}",
+                    _with_state(point, 6, len(state_args), state),
+                    [P[k], V[k], P[k + 1], V[k + 1], d, f, *state_args, ends, frac, geometry],
+                    batch=True,
                 )
                 out.append((rates, rolling, time))
     nlp.cache["joint_speed_terms"] = out

@@ -32,7 +32,7 @@ import numpy as np
 from planners.to.constraints import CONSTRAINTS
 from planners.to.costs import COSTS
 from planners.to.kernels import Kernels
-from planners.to.splines import active, euler_rates_matrix, hermite, piecewise
+from planners.to.splines import NEVER, active, euler_rates_matrix, hermite, piecewise
 from planners.to.variables import VariableLayout
 from wl_envs.constants import STANDARD_GRAVITY
 from wl_envs.errors import ConfigError
@@ -209,8 +209,6 @@ def relaxed_config(**overrides) -> RelaxedTOConfig:
 
 
 WINDOW_MARGIN = 1e-6  # [s]
-
-
 class Poly(NamedTuple):
     """One polynomial of a wheel spline: phase, index within the phase and the phase's count,
     start time and duration (expressions of the phase durations), first node index."""
@@ -264,6 +262,7 @@ class NlpFormulation:
         config: TOConfig,
         model: ControlModel | None = None,
         symbols: type = ca.SX,
+        record_kernels: bool = False,
     ):
         unknown = set(config.constraints) - set(ALL_CONSTRAINTS)
         if unknown:
@@ -298,10 +297,15 @@ class NlpFormulation:
         self._row_times: list[tuple[object, int]] = []
         self._row_time_fn: ca.Function | None = None
         self._graph_hash: str | None = None
+        self._assembled = None
         self._cost = 0
         self._build_variables(guess)
+        if record_kernels and symbols is not ca.SX:
+            raise ConfigError("record_kernels needs SX symbols")
+        self.kernels.recording = record_kernels  # the rows' batched kernel calls (`planners.to.assembly`)
         for name in config.constraints:
             CONSTRAINTS[name](self)
+        self.kernels.recording = False
         for name, weight in config.costs.items():
             if weight:
                 self._cost = self._cost + weight * COSTS[name](self)
@@ -421,12 +425,38 @@ class NlpFormulation:
 
     @property
     def graph_hash(self) -> str:
-        """SHA-256 of the serialized expression graph of (f, g): equal for the NLPs of one
-        structure, whatever their bounds (computed once)."""
+        """SHA-256 of the serialized expression graph of (f, g) (with recorded kernel calls, of
+        their arguments and outputs too): equal for the NLPs of one structure, whatever their
+        bounds (computed once)."""
         if self._graph_hash is None:
-            graph = ca.Function("nlp", [self.w], [self.f, self.g]).serialize()
+            if self.recorded:
+                graph = self.assembled().graph.serialize()
+            else:
+                graph = ca.Function("nlp", [self.w], [self.f, self.g]).serialize()
             self._graph_hash = hashlib.sha256(graph.encode()).hexdigest()
         return self._graph_hash
+
+    @property
+    def recorded(self) -> bool:
+        """Whether the rows' batched kernel calls were recorded (``record_kernels``): `g` then
+        holds symbols standing for their outputs, and `assembled` gives the NLP's functions."""
+        return bool(self.kernels.records)
+
+    def assembled(self):
+        """The NLP with its derivatives assembled from its points (`planners.to.assembly`; built
+        once, for an NLP built with ``record_kernels=True``)."""
+        if self._assembled is None:
+            from planners.to.assembly import AssembledNlp  # assembly imports this module
+
+            self._assembled = AssembledNlp(self)
+        return self._assembled
+
+    def constraint_function(self) -> ca.Function:
+        """The rows g as a casadi Function of the decision vector (recorded or not)."""
+        if self.recorded:
+            problem, _ = self.assembled().functions()
+            return ca.Function("g", [problem["x"]], [problem["g"]])
+        return ca.Function("g", [self.w], [self.g])
 
     @property
     def goal_indices(self) -> np.ndarray:
@@ -546,10 +576,11 @@ class NlpFormulation:
             return self._base_state_expr(t, window)
         key = str(t)
         if key not in self._lifted_states:
-            expr = ca.vertcat(*self._base_state_expr(t, window))
             name = f"base_state_{len(self._lifted_states)}"
+            expr = ca.vertcat(*self._base_state_expr(t, window, batch=True))
             z = self.layout.add(name, (12,), np.zeros(12))
-            self._lift_starts.append((name, expr))
+            inline = ca.vertcat(*self._base_state_expr(t, window)) if self.kernels.recording else expr
+            self._lift_starts.append((name, inline))
             self.add("base_lift", z - expr, 0.0, 0.0, t)
             self._lifted_states[key] = (z[0:3], z[3:6], z[6:9], z[9:12])
         return self._lifted_states[key]
@@ -564,9 +595,16 @@ class NlpFormulation:
         for k, (name, _) in enumerate(self._lift_starts):
             self.layout.blocks[name].x0 = x0[12 * k : 12 * (k + 1)].copy()
 
-    def _base_state_expr(self, t, window: tuple[float, float]):
+    def _base_state_expr(self, t, window: tuple[float, float], batch: bool = False):
         """`base_state_at` as an expression of the base nodes: the spline's candidate polynomials
         in `window`, the active one selected by 0/1 factors (one kernel per candidate count)."""
+        name, state, args = self._base_spline(t, window)
+        return self.kernels(f"base_state_{name}", state, args, batch=batch)
+
+    def _base_spline(self, t, window: tuple[float, float]) -> tuple[str, object, list]:
+        """(name, function, arguments): the base state at `t` in `window` as `function(*arguments)`,
+        its arguments the candidate polynomials' nodes (columns), `t` and their bounds; the name
+        tells the candidate count and whether the last one is open-ended."""
         P, V, E, R = self.base_nodes
         lo, hi = window
         ks = [k for k in range(self.n_base) if (k + 1) * self.base_dt >= lo and k * self.base_dt <= hi]
@@ -584,7 +622,18 @@ class NlpFormulation:
                 pos, eul, vel, erate = pos + on * p, eul + on * e, vel + on * v, erate + on * de
             return pos, eul, vel, erate
 
-        return self.kernels(f"base_state_{n}_{int(open_end)}", state, [*nodes, t, bounds])
+        return f"{n}_{int(open_end)}", state, [*nodes, t, bounds]
+
+    def base_state_source(self, t, window: tuple[float, float]) -> tuple[str, object, list]:
+        """The base state at `t` in `window` for a kernel that takes it in: (name, function,
+        arguments) with ``function(*arguments)`` = `base_state_at`. Lifted: the state's variables
+        (identity); else the base spline's candidates (`_base_spline`), evaluated inside the
+        calling kernel, so its arguments stay affine in the decision vector
+        (`planners.to.assembly`)."""
+        if self._lifted(t):
+            return "lifted", lambda *state: state, list(self.base_state_at(t, window))
+        name, state, args = self._base_spline(t, window)
+        return f"spline_{name}", state, args
 
     def wheel_motion_at(self, i: int, t, window=None):
         """(pos, vel, acc) of wheel i's contact point at time t."""
@@ -629,6 +678,22 @@ class NlpFormulation:
 
         name = "spline_" + "".join("1" if last else "0" for last in open_end)
         return self.kernels(name, select, [*columns, *times, t])
+
+    def selection_args(self, t, polys, nodes, derivs, pad: int) -> list:
+        """The arguments of `select_spline` for the spline (`nodes`, `derivs`) at `t` among the
+        candidate polynomials `polys`, padded to `pad` candidates with ones never active."""
+        if len(polys) > pad:
+            raise ValueError(f"{len(polys)} candidate polynomials, more than the {pad} padded")
+        zero = type(nodes[0]).zeros(nodes[0].shape)
+        columns = [
+            ca.horzcat(*(X[poly.node + d] for poly in polys), *([zero] * (pad - len(polys))))
+            for X, d in ((nodes, 0), (derivs, 0), (nodes, 1), (derivs, 1))
+        ]
+        never = [NEVER] * (pad - len(polys))
+        times = [ca.horzcat(*(getattr(poly, a) for poly in polys), *never) for a in ("start", "end")]
+        durations = ca.horzcat(*(poly.duration for poly in polys), *([1.0] * (pad - len(polys))))
+        opens = np.array([[float(poly.node + 2 == len(nodes)) for poly in polys] + [0.0] * (pad - len(polys))])
+        return [*columns, *times, durations, opens, t]
 
     def in_contact_at(self, i: int, t):
         """1 where wheel i is in a contact phase at time t, else 0."""

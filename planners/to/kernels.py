@@ -41,13 +41,19 @@ class Kernels:
     def __init__(self):
         self._functions: dict[tuple, ca.Function] = {}
         self.calls: dict[tuple, int] = {}  # per kernel (name, shapes): how many points call it
+        self.recording = False
+        """While True, a call marked ``batch`` is recorded instead of evaluated: it returns fresh SX
+        symbols standing for its outputs (`planners.to.assembly` evaluates the recorded calls of a
+        kernel together and assembles the NLP's derivatives from theirs)."""
+        self.records: list[tuple[tuple, list, tuple]] = []  # (kernel key, arguments, output symbols)
 
-    def __call__(self, name: str, fn: Callable, args: Sequence) -> tuple:
+    def __call__(self, name: str, fn: Callable, args: Sequence, batch: bool = False) -> tuple:
         """`fn(*args)`'s outputs (a tuple), computed by the kernel `name`.
 
         `fn` is traced once on SX symbols of the arguments' shapes: it must not branch on their
         values (what it branches on belongs in `name`). Arguments may be casadi expressions or
-        numbers (a point's constants)."""
+        numbers (a point's constants). `batch`: the call may be recorded (see `recording`); its
+        arguments must then be affine in the decision variables."""
         shapes = tuple(shape_of(a) for a in args)
         key = (name, shapes)
         function = self._functions.get(key)
@@ -58,11 +64,20 @@ class Kernels:
             function = ca.Function(name, symbols, [ca.SX(o) for o in outputs])
             self._functions[key] = function
         self.calls[key] = self.calls.get(key, 0) + 1
+        if batch and self.recording:
+            n = len(self.records)
+            outputs = tuple(ca.SX.sym(f"y{n}_{k}", *function.size_out(k)) for k in range(function.n_out()))
+            self.records.append((key, list(args), outputs))
+            return outputs
         result = function(*args)
         return result if isinstance(result, tuple) else (result,)
 
     def __len__(self) -> int:
         return len(self._functions)
+
+    def function(self, key: tuple) -> ca.Function:
+        """The kernel of `key` ((name, argument shapes), as in `records`)."""
+        return self._functions[key]
 
     def items(self):
         """((name, argument shapes), Function) per kernel, in the order they were built."""

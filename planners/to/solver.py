@@ -103,6 +103,11 @@ def check_reachable(scenario: Scenario) -> None:
         )
 
 
+ASSEMBLED = True
+"""`plan` builds its NLPs with their derivatives assembled from their points
+(`planners.to.assembly`) instead of casadi's differentiation of one scalar graph in IPOPT's setup:
+the same NLP (rows, Jacobian and Hessian equal to rounding), set up in a fraction of the time."""
+
 _SOLVERS: dict[str, ca.Function] = {}
 _SOLVER_CACHE_SIZE = 4
 
@@ -118,7 +123,11 @@ def _solver(nlp: NlpFormulation, options: dict) -> ca.Function:
     if key not in _SOLVERS:
         if len(_SOLVERS) >= _SOLVER_CACHE_SIZE:
             _SOLVERS.pop(next(iter(_SOLVERS)))
-        _SOLVERS[key] = ca.nlpsol("to", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, options)
+        if nlp.recorded:  # IPOPT with the derivatives assembled from the points (planners.to.assembly)
+            problem, derivatives = nlp.assembled().functions()
+            _SOLVERS[key] = ca.nlpsol("to", "ipopt", problem, options | derivatives)
+        else:
+            _SOLVERS[key] = ca.nlpsol("to", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, options)
     return _SOLVERS[key]
 
 
@@ -181,7 +190,9 @@ def plan(
     mass = config.mass if config.mass is not None else robot.total_mass
     guess, schedule = _guess(scenario, robot, mass, initial_guess)
     t0 = time.perf_counter()
-    nlp = NlpFormulation(scenario, robot, schedule, guess, config, model=model)
+    nlp = NlpFormulation(scenario, robot, schedule, guess, config, model=model, record_kernels=ASSEMBLED)
+    if ASSEMBLED:
+        nlp.assembled().functions()
     build_s = time.perf_counter() - t0
     w0 = _initial_point(nlp, initial_guess)
     options = _options(config, verbose)

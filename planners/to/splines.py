@@ -76,6 +76,25 @@ def piecewise(t, bounds: Sequence, nodes: Sequence, derivs: Sequence):
     return pos, vel, acc
 
 
+NEVER = 1e9  # [s] start and end of a padding polynomial: never active (`NlpFormulation.selection_args`)
+
+
+def select_spline(x0s, v0s, x1s, v1s, starts, ends, durations, opens, t):
+    """A spline at `t` from its candidate polynomials (columns: their nodes, start and end times,
+    durations, and 1 where the polynomial has no upper end): the active one's nodes, start and
+    duration are selected by 0/1 factors, then one cubic is evaluated (zero if none is active).
+    `planners.to.formulation.NlpFormulation._piecewise_subset` with the open ends as values instead of flags."""
+    x0 = v0 = x1 = v1 = start = 0
+    duration, any_active = 0, 0
+    for k in range(x0s.shape[1]):
+        on = (t >= starts[k]) * ((t < ends[k]) + opens[k] * (t >= ends[k]))
+        x0, v0 = x0 + on * x0s[:, k], v0 + on * v0s[:, k]
+        x1, v1 = x1 + on * x1s[:, k], v1 + on * v1s[:, k]
+        start, duration, any_active = start + on * starts[k], duration + on * durations[k], any_active + on
+    duration = duration + (1 - any_active)
+    return hermite(x0, v0, x1, v1, duration, t - start)
+
+
 def euler_rates_matrix(euler):
     """E(theta) with omega_W = E theta_dot for (roll, pitch, yaw), R = Rz Ry Rx (casadi or numpy-like)."""
     pitch, yaw = euler[1], euler[2]

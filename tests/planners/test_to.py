@@ -118,7 +118,6 @@ def test_the_optimum_is_unique(short_trot):
         assert np.abs(again.w[block.slice] - short_trot.w[block.slice]).max() <= 1e-3
 
 
-
 def test_lifted_base_states_are_the_same_nlp(short_trot):
     """`TOConfig.lift_base_states` adds variables and the equality rows that tie them, not a new
     problem: the same optimum (cost and motion), every lifted row met."""
@@ -128,11 +127,12 @@ def test_lifted_base_states_are_the_same_nlp(short_trot):
     assert n_lift > 0 and n_lift % 12 == 0
     assert lifted.stats["n_variables"] == short_trot.stats["n_variables"] + n_lift
     assert lifted.stats["n_constraints"] == short_trot.stats["n_constraints"] + n_lift
-    g = np.asarray(ca.Function("g", [lifted.nlp.w], [lifted.nlp.g])(lifted.w)).ravel()
+    g = np.asarray(lifted.nlp.constraint_function()(lifted.w)).ravel()
     assert np.abs(g[families == "base_lift"]).max() <= 1e-6
     assert abs(lifted.stats["cost"] - short_trot.stats["cost"]) <= 1e-4 * short_trot.stats["cost"]
     assert np.abs(lifted.trajectory.base_pos - short_trot.trajectory.base_pos).max() <= 1e-3
     assert np.abs(lifted.trajectory.wheel_pos - short_trot.trajectory.wheel_pos).max() <= 1e-3
+
 
 @pytest.mark.parametrize(("name", "lift"), [("Stairs", False), ("TrotForward", True)])
 def test_kernel_calls_in_mx_are_the_same_nlp(params, name, lift):
@@ -156,6 +156,40 @@ def test_kernel_calls_in_mx_are_the_same_nlp(params, name, lift):
     np.testing.assert_array_equal(sx.ubw, mx.ubw)
     with pytest.raises(ConfigError, match=r"casadi\.SX or casadi\.MX"):
         NlpFormulation(scenario, params, schedule, guess, config, symbols=float)
+
+
+@pytest.mark.parametrize("lift", [False, True])
+def test_assembled_derivatives_are_casadis(params, lift):
+    """The rows, their Jacobian and the Lagrangian's Hessian assembled from the kernels' points
+    (`planners.to.assembly`, what `plan` gives IPOPT) equal casadi's differentiation of the
+    inlined graph at a perturbed point, to rounding (1e-12 relative)."""
+    scenario = make_scenario("TrotForward", duration=1.2, goal_xy=(0.3, 0.0))
+    guess, schedule = heuristic_guess(scenario, params, params.total_mass)
+    config = TOConfig(lift_base_states=lift)
+    inline = NlpFormulation(scenario, params, schedule, guess, config)
+    recorded = NlpFormulation(scenario, params, schedule, guess, config, record_kernels=True)
+    assert recorded.recorded and not inline.recorded
+    groups = recorded.assembled().groups
+    assert {g.function.name().split("_")[0] for g in groups} >= {"dynamics", "kinematic", "hip", "joint"}
+    problem, derivatives = recorded.assembled().functions()
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", inline.g.numel())
+    hessian, _ = ca.hessian(lam_f * inline.f + ca.dot(lam_g, inline.g), inline.w)
+    reference = ca.Function(
+        "ref", [inline.w, lam_f, lam_g], [inline.f, inline.g, ca.jacobian(inline.g, inline.w), ca.triu(hessian)]
+    )
+    rng = np.random.default_rng(3)
+    w = np.clip(inline.w0 + 0.01 * rng.standard_normal(inline.w0.size), inline.lbw, inline.ubw)
+    lam = rng.standard_normal(inline.g.numel())
+    f_ref, g_ref, jac_ref, hess_ref = (np.asarray(ca.densify(v)) for v in reference(w, 0.7, lam))
+    f, g = (np.asarray(v) for v in ca.Function("fg", [problem["x"]], [problem["f"], problem["g"]])(w))
+    _, jac = derivatives["jac_g"](w, [])
+    hess = derivatives["hess_lag"](w, [], 0.7, lam)
+    for value, ref in ((f, f_ref), (g, g_ref), (ca.densify(jac), jac_ref), (ca.densify(hess), hess_ref)):
+        assert np.abs(np.asarray(value) - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+    np.testing.assert_array_equal(recorded.lbg, inline.lbg)
+    np.testing.assert_array_equal(recorded.w0, inline.w0)
+    with pytest.raises(ConfigError, match="record_kernels needs SX"):
+        NlpFormulation(scenario, params, schedule, guess, config, symbols=ca.MX, record_kernels=True)
 
 
 def test_goal_sensitivity_predicts_a_nearby_solution(short_trot):
@@ -435,7 +469,7 @@ def test_the_nlp_pyramid_is_inscribed_in_the_cone(short_trot):
     from wl_envs.constants import FRICTION_FACETS
 
     nlp = short_trot.nlp
-    g = np.asarray(ca.Function("g", [nlp.w], [nlp.g])(short_trot.w)).ravel()
+    g = np.asarray(nlp.constraint_function()(short_trot.w)).ravel()
     rows = np.array([f == "friction" for f in nlp.g_families])
     unilateral = np.array([f == "unilateral" for f in nlp.g_families])
     assert rows.sum() == FRICTION_FACETS * unilateral.sum()  # one octagon per force node
