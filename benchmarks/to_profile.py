@@ -1,13 +1,15 @@
 """Where a TO solve's time goes, for one scenario, and what the usual remedies change.
 
-1. **The default solve** (`planners.to.solver.plan`): building the problem (the Python graph,
-   ``nlp_build_s``, and casadi's derivative generation in IPOPT's setup, ``solver_setup_s``),
-   casadi function evaluations inside IPOPT (the Lagrangian's Hessian apart), and the rest of
-   IPOPT (its linear algebra with MUMPS).
+1. **The default solve** (`planners.to.solver.plan`): building the problem (``nlp_build_s``: the
+   Python graph with the kernels' calls recorded and the assembly of the derivatives from them,
+   `planners.to.assembly`), IPOPT's setup (``solver_setup_s``), casadi function evaluations
+   inside IPOPT (the Lagrangian's Hessian apart), and the rest of IPOPT (its linear algebra with
+   MUMPS).
 2. **Per constraint family**: rows, the size of its expression graph, the nonzeros of its
    Jacobian and of its Lagrangian Hessian, and the size of the Hessian's graph (what IPOPT's setup
    generates and every iteration evaluates) with the time to generate it alone.
-3. **Solver variants** on the same NLP from the same start: the linear solvers this casadi's
+3. **Solver variants** on the same NLP from the same start: the assembled derivatives (`plan`'s)
+   against casadi's differentiation of the inlined graph in IPOPT's setup; the linear solvers this casadi's
    IPOPT offers (MUMPS, SPRAL; the HSL ones where the library is found), and IPOPT's
    limited-memory (L-BFGS) Hessian, which TOWR uses, instead of the exact one; and the phase
    durations fixed at the gait's (`TOConfig.optimize_durations`), TOWR's default; and the base
@@ -50,6 +52,7 @@ from wl_envs.robot.params import default_robot_params
 from wl_envs.scenarios import SCENARIOS, make_scenario
 
 VARIANTS = (
+    ("mumps", "assembled", {}),
     ("mumps", "exact", {}),
     ("spral", "exact", {}),
     ("ma27", "exact", {}),
@@ -59,7 +62,9 @@ VARIANTS = (
     ("mumps", "exact", {"lift_base_states": True}),
 )
 """(linear solver, Hessian, `TOConfig` overrides) tried in section 3; the first is `plan`'s
-default. ``optimize_durations=False`` fixes the phase durations at the gait's (TOWR's default):
+default (the exact derivatives assembled from the kernels' points, `planners.to.assembly`), the
+others give IPOPT casadi's differentiation of the inlined graph (``exact``) or L-BFGS.
+``optimize_durations=False`` fixes the phase durations at the gait's (TOWR's default):
 every point of the motion at a fixed time, so no row depends on the switch times;
 ``lift_base_states`` makes the base state at the wheels' (moving) times auxiliary variables."""
 
@@ -83,12 +88,13 @@ def default_solve(name: str) -> dict:
     }
 
 
-def build(name: str, **overrides) -> NlpFormulation:
-    """The NLP `plan` builds for `name` from its heuristic guess, `TOConfig` overridden."""
+def build(name: str, record: bool = False, **overrides) -> NlpFormulation:
+    """The NLP `plan` builds for `name` from its heuristic guess, `TOConfig` overridden; its kernel
+    calls recorded (`plan`'s assembled derivatives) with `record`, else inlined."""
     scenario, robot = make_scenario(name), default_robot_params()
     guess, schedule = to_solver._guess(scenario, robot, robot.total_mass, None)
     model = ControlModel(robot, scenario.terrain.friction)
-    return NlpFormulation(scenario, robot, schedule, guess, TOConfig(**overrides), model=model)
+    return NlpFormulation(scenario, robot, schedule, guess, TOConfig(**overrides), model=model, record_kernels=record)
 
 
 def family_breakdown(nlp: NlpFormulation) -> list[dict]:
@@ -190,16 +196,35 @@ def kernel_breakdown(name: str, workdir: Path) -> dict:
     return report
 
 
+def linear_solver_available(name: str) -> bool:
+    """Whether this casadi's IPOPT has the linear solver `name` (tried on a one-variable NLP, so
+    an unavailable one costs no setup of the TO)."""
+    x = ca.SX.sym("x")
+    options = {"ipopt.print_level": 0, "print_time": False, "ipopt.linear_solver": name}
+    try:
+        solver = ca.nlpsol("probe", "ipopt", {"x": x, "f": (x - 1) ** 2}, options)
+        solver(x0=0.0)
+    except RuntimeError:
+        return False
+    return solver.stats()["return_status"] != "Invalid_Option"
+
+
 def solver_variant(nlp: NlpFormulation, linear_solver: str, hessian: str, overrides: dict) -> dict:
     """Section 3: one (linear solver, Hessian, config overrides) from the heuristic start (`nlp`
     built with those overrides)."""
     options = to_solver._options(nlp.config)
     options["ipopt.linear_solver"] = linear_solver
-    options["ipopt.hessian_approximation"] = hessian
     row = {"linear_solver": linear_solver, "hessian": hessian, "config": overrides}
+    if not linear_solver_available(linear_solver):
+        return {**row, "status": "unavailable", "error": f"IPOPT here has no {linear_solver}: Invalid_Option"}
     try:
         t0 = time.perf_counter()
-        solver = ca.nlpsol("to", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, options)
+        if hessian == "assembled":
+            problem, derivatives = nlp.assembled().functions()
+            solver = ca.nlpsol("to", "ipopt", problem, options | derivatives)
+        else:
+            options["ipopt.hessian_approximation"] = hessian
+            solver = ca.nlpsol("to", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, options)
         row["setup_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         sol = solver(x0=to_solver._initial_point(nlp, None), lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
@@ -219,7 +244,7 @@ def solver_variant(nlp: NlpFormulation, linear_solver: str, hessian: str, overri
             "ipopt_and_linear_solver_s": row["solve_s"] - functions,
         }
     )
-    if hessian == "exact":
+    if hessian != "limited-memory":
         row["hessian_graph_nodes"] = int(solver.get_function("nlp_hess_l").n_nodes())
     if st["success"] or st["return_status"] in to_solver.CAP_STATUSES:
         result = to_solver.TOResult(None, w, nlp.layout.describe(), {}, nlp, None, None)
@@ -277,6 +302,14 @@ def markdown(report: dict) -> str:
             f"{head} {r['status']} | {r['setup_s']:.1f} | {r['solve_s']:.2f} | {r['iterations']} | "
             f"{r['functions_s']:.2f} | {r['ipopt_and_linear_solver_s']:.2f} | {check} |"
         )
+    for r in report["variants"]:
+        if "build_s" in r:
+            lines += [
+                "",
+                f"``assembled``: the derivatives IPOPT gets assembled from the kernels' points "
+                f"(`planners.to.assembly`, `plan`'s default), built with the graph in {r['build_s']:.1f} s; "
+                "``exact``: casadi's differentiation of the inlined graph in IPOPT's setup.",
+            ]
     k = report.get("kernels")
     if k:
         lines += [
@@ -329,8 +362,17 @@ def main(argv=None) -> int:
     report["families"] = family_breakdown(nlp)
     report["variants"] = []
     for linear_solver, hessian, overrides in VARIANTS:
-        variant_nlp = build(args.scenario, **overrides) if overrides else nlp
+        if hessian == "assembled":
+            t0 = time.perf_counter()
+            variant_nlp = build(args.scenario, record=True, **overrides)
+            variant_nlp.assembled().functions()
+            assembly_s = time.perf_counter() - t0
+        else:
+            variant_nlp = build(args.scenario, **overrides) if overrides else nlp
+            assembly_s = None
         report["variants"].append(solver_variant(variant_nlp, linear_solver, hessian, overrides))
+        if assembly_s is not None:  # the graph with the kernels recorded, and their assembly
+            report["variants"][-1]["build_s"] = assembly_s
         print(json.dumps(report["variants"][-1]), flush=True)
     with tempfile.TemporaryDirectory() as workdir:
         report["kernels"] = kernel_breakdown(args.scenario, Path(workdir))

@@ -11,8 +11,9 @@ decision vector w (x_n = A_n w + b_n) and every row is affine in the kernels' ou
     hess(lam_f f + lam_g' g) = hess(lam_f f + lam_g' g0) + sum_n A_n' hess(mu_n' K)(x_n) A_n,
                                                 mu = G' lam_g
 
-with g0 the rows without kernels (terrain, friction, ...) and the cost, small graphs casadi
-differentiates as before. Each kernel's local Jacobian and Hessian is generated once, on its own
+with g0 the rows without kernels (terrain, friction, ...), small graphs casadi differentiates as
+before; the cost likewise, f(w) = f0(w) + F y(w) (its per-node terms are kernels too), so
+mu = G' lam_g + lam_f F'. Each kernel's local Jacobian and Hessian is generated once, on its own
 few inputs, and evaluated at all its points by one mapped call; the products with the constant
 A, G are sparse linear maps. IPOPT gets them through `casadi.nlpsol`'s ``jac_g`` and ``hess_lag``
 options. What is left of casadi's setup is the small graphs'.
@@ -103,10 +104,12 @@ class AssembledNlp:
         )
         both = ca.vertcat(w, placeholders)
         self.G = ca.sparsify(_constant(ca.jacobian(nlp.g, placeholders), both, "the rows' map of the kernel outputs"))
-        g0 = ca.substitute(nlp.g, placeholders, ca.DM.zeros(placeholders.shape))
+        self.F = ca.sparsify(_constant(ca.jacobian(nlp.f, placeholders), both, "the cost's map of the kernel outputs"))
+        zero = ca.DM.zeros(placeholders.shape)
+        g0, f0 = ca.substitute(nlp.g, placeholders, zero), ca.substitute(nlp.f, placeholders, zero)
         self.n_w, self.n_g = w.numel(), nlp.g.numel()
         lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self.n_g)
-        self._f = ca.Function("f", [w], [nlp.f])
+        self._f0 = ca.Function("f0", [w], [f0])
         self._g0 = ca.Function("g0", [w], [g0])
         jac_locals = [ca.SX.sym(f"jl{k}", grp.local_jac.size1_out(0), grp.n) for k, grp in enumerate(self.groups)]
         hess_locals = [ca.SX.sym(f"hl{k}", grp.local_hess.size1_out(0), grp.n) for k, grp in enumerate(self.groups)]
@@ -114,7 +117,7 @@ class AssembledNlp:
             self.G, ca.vertcat(*(grp.jacobian_block(jl) for grp, jl in zip(self.groups, jac_locals, strict=True)))
         )
         self._jac = ca.Function("jac_assembly", [w, *jac_locals], [jac])
-        hess, _ = ca.hessian(lam_f * nlp.f + ca.dot(lam_g, g0), w)
+        hess, _ = ca.hessian(lam_f * f0 + ca.dot(lam_g, g0), w)
         for grp, hl in zip(self.groups, hess_locals, strict=True):
             hess = hess + grp.hessian_block(hl)
         self._hess = ca.Function("hess_assembly", [w, lam_f, lam_g, *hess_locals], [ca.triu(hess)])
@@ -136,7 +139,7 @@ class AssembledNlp:
         g = self._g0(x) + ca.mtimes(self.G, y)
         jac_locals = [grp.local_jac.map(grp.n)(*grp.arguments(x)) for grp in self.groups]
         mus, row = [], 0
-        mu_all = ca.mtimes(self.G.T, lam_g)
+        mu_all = ca.mtimes(self.G.T, lam_g) + lam_f * self.F.T
         for grp in self.groups:
             size = grp.n_out * grp.n
             mus.append(ca.reshape(mu_all[row : row + size], grp.n_out, grp.n))
@@ -152,4 +155,5 @@ class AssembledNlp:
             ["x", "p", "lam_f", "lam_g"],
             ["hess_gamma_x_x"],
         )
-        return {"x": x, "f": self._f(x), "g": g}, {"jac_g": jac_g, "hess_lag": hess_lag}
+        f = self._f0(x) + ca.mtimes(self.F, y)
+        return {"x": x, "f": f, "g": g}, {"jac_g": jac_g, "hess_lag": hess_lag}

@@ -40,22 +40,42 @@ def force_rate(nlp: NlpFormulation):
 
 
 def _wheel_nodes(nlp: NlpFormulation, i: int, contact_only: bool = False):
-    """(node index, base position, base Euler angles, base velocity) at every node of wheel i's
-    motion spline: each polynomial's start (at a symbolic time, within its window) and the
-    spline's last node (at the fixed final time T). With `contact_only`, the nodes on the ground:
-    those of the contact phases, their lift-off nodes (the first of the next swing) included."""
+    """(node index, base state source) at every node of wheel i's motion spline: each
+    polynomial's start (at a symbolic time, within its window) and the spline's last node (at the
+    fixed final time T); the source is `NlpFormulation.base_state_source`'s (name, function,
+    arguments) of the base state there. With `contact_only`, the nodes on the ground: those of
+    the contact phases, their lift-off nodes (the first of the next swing) included."""
     out, contact = [], nlp.wheels[i].contact
     for poly in nlp.motion_polys(i):
         lift_off = poly.index == 0 and poly.phase > 0 and contact[poly.phase - 1]
         if contact_only and not (contact[poly.phase] or lift_off):
             continue
         window = nlp.time_window(i, poly.phase, poly.f0, poly.f0)
-        pos, eul, vel = nlp.base_pose_at(poly.start, window, with_velocity=True)
-        out.append((poly.node, pos, eul, vel))
+        out.append((poly.node, nlp.base_state_source(poly.start, window)))
     if not contact_only or nlp.wheels[i].contact[-1]:
-        pos, vel, _, eul, _, _ = nlp.base_at(nlp.T)
-        out.append((len(nlp.motion[i][0]) - 1, pos, eul, vel))
+        pos, vel, _, eul, erate, _ = nlp.base_at(nlp.T)
+        out.append((len(nlp.motion[i][0]) - 1, ("fixed", lambda *state: state, [pos, eul, vel, erate])))
     return out
+
+
+def _node_term(nlp: NlpFormulation, name: str, term, before: list, source) -> ca.SX:
+    """One node's cost term, `term(*before, pos, eul, vel, erate)`, as a batched kernel call
+    taking the base state by its source (`NlpFormulation.base_state_source`)."""
+    tag, state, args = source
+    n = len(before)
+
+    def fn(*a):
+        return term(*a[:n], *state(*a[n:]))
+
+    return nlp.kernels(f"{name}_{tag}", fn, [*before, *args], batch=True)[0]
+
+
+def _speed_term(v, pos, eul, vel, erate):
+    return ca.sumsqr(v - vel)
+
+
+def _offset_term(p, nominal, pos, eul, vel, erate):
+    return ca.sumsqr(rotation_matrix(eul).T @ (p - pos) - nominal)
 
 
 def wheel_speed(nlp: NlpFormulation):
@@ -67,8 +87,8 @@ def wheel_speed(nlp: NlpFormulation):
     total, count = 0, 0
     for i in range(len(LEGS)):
         V = nlp.motion[i][1]
-        for node, _, _, v_base in _wheel_nodes(nlp, i):
-            total, count = total + ca.sumsqr(V[node] - v_base), count + 1
+        for node, source in _wheel_nodes(nlp, i):
+            total, count = total + _node_term(nlp, "wheel_speed", _speed_term, [V[node]], source), count + 1
     return total / count
 
 
@@ -82,9 +102,9 @@ def wheel_offset(nlp: NlpFormulation):
     total, count = 0, 0
     for i in range(len(LEGS)):
         P = nlp.motion[i][0]
-        for node, pos, eul, _ in _wheel_nodes(nlp, i, contact_only=True):
-            offset = rotation_matrix(eul).T @ (P[node] - pos) - nlp.nominal_contact_B[i]
-            total, count = total + ca.sumsqr(offset), count + 1
+        for node, source in _wheel_nodes(nlp, i, contact_only=True):
+            term = _node_term(nlp, "wheel_offset", _offset_term, [P[node], nlp.nominal_contact_B[i]], source)
+            total, count = total + term, count + 1
     return total / max(count, 1)
 
 

@@ -302,13 +302,13 @@ class NlpFormulation:
         self._build_variables(guess)
         if record_kernels and symbols is not ca.SX:
             raise ConfigError("record_kernels needs SX symbols")
-        self.kernels.recording = record_kernels  # the rows' batched kernel calls (`planners.to.assembly`)
+        self.kernels.recording = record_kernels  # the batched kernel calls (`planners.to.assembly`)
         for name in config.constraints:
             CONSTRAINTS[name](self)
-        self.kernels.recording = False
         for name, weight in config.costs.items():
             if weight:
                 self._cost = self._cost + weight * COSTS[name](self)
+        self.kernels.recording = False
         self._set_lift_starts()
         self.w = self.layout.symbol
         self.g = ca.vertcat(*(r[0] for r in self._rows)) if self._rows else symbols(0, 1)
