@@ -15,14 +15,17 @@ with g0 the rows without kernels (terrain, friction, ...), small graphs casadi d
 before; the cost likewise, f(w) = f0(w) + F y(w) (its per-node terms are kernels too), so
 mu = G' lam_g + lam_f F'. Each kernel's local Jacobian and Hessian is generated once, on its own
 few inputs, and evaluated at all its points by one mapped call; the products with the constant
-A, G are sparse linear maps. IPOPT gets them through `casadi.nlpsol`'s ``jac_g`` and ``hess_lag``
-options. What is left of casadi's setup is the small graphs'.
+A, G are sparse linear maps, computed once in numpy (`_pairs`): the nonzeros of the Jacobian and
+of the Hessian are one sparse matrix-vector product each of the local derivatives' nonzeros.
+IPOPT gets them through `casadi.nlpsol`'s ``jac_g`` and ``hess_lag`` options. What is left of
+casadi's setup is the small graphs'.
 """
 
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import scipy.sparse as sp
 
 from planners.to.formulation import NlpFormulation
 
@@ -34,21 +37,79 @@ def _constant(expr: ca.SX, symbols: ca.SX, what: str) -> ca.DM:
     return ca.evalf(expr)
 
 
+def _scipy(m: ca.DM) -> sp.csr_matrix:
+    rows, cols = m.sparsity().get_triplet()
+    return sp.csr_matrix((np.asarray(m.nonzeros(), float), (rows, cols)), shape=m.shape)
+
+
+def _pairs(left: sp.csr_matrix, left_rows: np.ndarray, right: sp.csr_matrix, right_rows: np.ndarray):
+    """For every r, every pair of an entry of row ``left_rows[r]`` of `left` and one of row
+    ``right_rows[r]`` of `right`: (r, the left entry's column, the right entry's column, the
+    product of their values)."""
+    lp, rp = left.indptr, right.indptr
+    n_left = lp[left_rows + 1] - lp[left_rows]
+    n_right = rp[right_rows + 1] - rp[right_rows]
+    count = n_left * n_right
+    r = np.repeat(np.arange(len(left_rows)), count)
+    first = np.repeat(np.cumsum(count) - count, count)
+    t = np.arange(count.sum()) - first
+    a = lp[left_rows[r]] + t // n_right[r]
+    b = rp[right_rows[r]] + t % n_right[r]
+    return r, left.indices[a], right.indices[b], left.data[a] * right.data[b]
+
+
+def _nonzero_map(shape, base: ca.Sparsity, rows, cols, sources, coefficients, n_sources: int, upper: bool):
+    """The union of `base` with the entries (rows, cols) (those with row <= col when `upper`), and
+    the sparse matrix M that maps the vector of sources to the entries' values in the union's
+    nonzero order (duplicates summed), with the selection P of `base`'s nonzeros in it."""
+    if upper:
+        keep = rows <= cols
+        rows, cols, sources, coefficients = rows[keep], cols[keep], sources[keep], coefficients[keep]
+    base_rows, base_cols = (np.asarray(v) for v in base.get_triplet())
+    pattern = sp.csc_matrix(
+        (np.ones(len(rows) + len(base_rows)), (np.r_[rows, base_rows], np.r_[cols, base_cols])), shape=shape
+    )
+    pattern.sum_duplicates()
+    pattern.sort_indices()
+    union = ca.Sparsity(shape[0], shape[1], pattern.indptr.tolist(), pattern.indices.tolist())
+    index = sp.csc_matrix((np.arange(pattern.nnz) + 1.0, pattern.indices, pattern.indptr), shape=shape)
+
+    def position(r, c):
+        return np.asarray(index[r, c]).ravel().astype(np.int64) - 1
+
+    M = sp.csr_matrix((coefficients, (position(rows, cols), sources)), shape=(pattern.nnz, n_sources))
+    M.sum_duplicates()
+    P = sp.csr_matrix(
+        (np.ones(len(base_rows)), (position(base_rows, base_cols), np.arange(len(base_rows)))),
+        shape=(pattern.nnz, len(base_rows)),
+    )
+    return union, _casadi(M), _casadi(P)
+
+
+def _casadi(m: sp.csr_matrix) -> ca.DM:
+    m = m.tocsc()
+    m.sort_indices()
+    return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr.tolist(), m.indices.tolist()), m.data.tolist())
+
+
 class KernelGroup:
     """The recorded calls of one kernel: their arguments as x = A w + b (columns per call) and the
-    kernel's local derivatives."""
+    kernel's local derivatives (nonzeros, in their sparsity's order)."""
 
     def __init__(self, function: ca.Function, calls: list[list], w: ca.SX):
         self.function, self.n = function, len(calls)
         self.shapes = [function.size_in(k) for k in range(function.n_in())]
-        columns = [ca.vertcat(*(ca.vec(ca.SX(a)) for a in args)) for args in calls]
+        columns = [ca.veccat(*(a if isinstance(a, ca.SX) else ca.DM(a) for a in args)) for args in calls]
         x = ca.vec(ca.horzcat(*columns))
         self.x = x  # the calls' arguments, call by call [SX of w]
         self.n_in = columns[0].numel()
         self.A = ca.sparsify(_constant(ca.jacobian(x, w), w, f"{function.name()}'s argument map"))
         self.b = np.asarray(ca.evalf(ca.substitute(x, w, ca.DM.zeros(w.shape)))).ravel()
         inputs = function.sx_in()
-        flat = ca.vertcat(*(ca.vec(a) for a in inputs))
+        # the inputs that vary with w at some call (not a point's constants): the local derivatives' own
+        counts = np.diff(_scipy(self.A).indptr).reshape(self.n, self.n_in)
+        self.variable = np.flatnonzero(counts.any(axis=0))
+        flat = ca.vertcat(*(ca.vec(a) for a in inputs))[self.variable.tolist()]
         outputs = ca.vertcat(*(ca.vec(o) for o in function.call(inputs)))
         self.n_out = outputs.numel()
         jac = ca.jacobian(outputs, flat)
@@ -74,15 +135,14 @@ class KernelGroup:
         results = results if isinstance(results, tuple) else (results,)
         return ca.vec(ca.vertcat(*(ca.reshape(r, -1, self.n) for r in results)))
 
-    def jacobian_block(self, local: ca.SX) -> ca.SX:
-        """dy/dw of the group's outputs from the local Jacobians' nonzeros (columns per call)."""
-        blocks = [ca.SX(self.jac_sparsity, local[:, k]) for k in range(self.n)]
-        return ca.mtimes(ca.diagcat(*blocks), self.A)
-
-    def hessian_block(self, local: ca.SX) -> ca.SX:
-        """sum_n A_n' H_n A_n from the local Hessians' nonzeros (columns per call)."""
-        blocks = [ca.SX(self.hess_sparsity, local[:, k]) for k in range(self.n)]
-        return ca.mtimes(self.A.T, ca.mtimes(ca.diagcat(*blocks), self.A))
+    def local_entries(self, sparsity: ca.Sparsity, width: int, rows_are_inputs: bool):
+        """Per call n and local nonzero k (n-major, as the mapped nonzeros' columns): the entry's
+        row and column in call n's block of outputs (or inputs, with `rows_are_inputs`; `width`:
+        the block's row count) x inputs (the columns are among `variable`)."""
+        rows, cols = (np.asarray(v) for v in sparsity.get_triplet())
+        rows = self.variable[rows] if rows_are_inputs else rows
+        calls = np.repeat(np.arange(self.n), len(rows))
+        return calls * width + np.tile(rows, self.n), calls * self.n_in + np.tile(self.variable[cols], self.n)
 
 
 class AssembledNlp:
@@ -111,20 +171,44 @@ class AssembledNlp:
         lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self.n_g)
         self._f0 = ca.Function("f0", [w], [f0])
         self._g0 = ca.Function("g0", [w], [g0])
-        jac_locals = [ca.SX.sym(f"jl{k}", grp.local_jac.size1_out(0), grp.n) for k, grp in enumerate(self.groups)]
-        hess_locals = [ca.SX.sym(f"hl{k}", grp.local_hess.size1_out(0), grp.n) for k, grp in enumerate(self.groups)]
-        jac = ca.jacobian(g0, w) + ca.mtimes(
-            self.G, ca.vertcat(*(grp.jacobian_block(jl) for grp, jl in zip(self.groups, jac_locals, strict=True)))
-        )
-        self._jac = ca.Function("jac_assembly", [w, *jac_locals], [jac])
-        hess, _ = ca.hessian(lam_f * f0 + ca.dot(lam_g, g0), w)
-        for grp, hl in zip(self.groups, hess_locals, strict=True):
-            hess = hess + grp.hessian_block(hl)
-        self._hess = ca.Function("hess_assembly", [w, lam_f, lam_g, *hess_locals], [ca.triu(hess)])
+        jac0 = ca.jacobian(g0, w)
+        hess0 = ca.triu(ca.hessian(lam_f * f0 + ca.dot(lam_g, g0), w)[0])
+        self._jac0 = ca.Function("jac0", [w], [ca.vertcat(*jac0.nonzeros())])
+        self._hess0 = ca.Function("hess0", [w, lam_f, lam_g], [ca.vertcat(*hess0.nonzeros())])
+        self._maps(jac0.sparsity(), hess0.sparsity())
         self.graph = ca.Function("nlp", [w, placeholders], [nlp.f, nlp.g, *(grp.x for grp in self.groups)])
         """The structure (`NlpFormulation.graph_hash`): the cost, the rows and every kernel call's arguments."""
         self.nlp = nlp
         self._functions = None
+
+    def _maps(self, jac0: ca.Sparsity, hess0: ca.Sparsity) -> None:
+        """The constant sparse maps from the local derivatives' nonzeros to the NLP's."""
+        G_t = _scipy(self.G.T)  # rows: the kernel outputs, columns: the NLP's rows
+        jac_parts, hess_parts = [[], [], [], []], [[], [], [], []]
+        y_offset = jac_offset = hess_offset = 0
+        for grp in self.groups:
+            A = _scipy(grp.A)
+            # Jacobian: d g_r / d w_q += G[r, y] J_local[i, j] A[x_j, q], y the call's output i
+            out_rows, in_rows = grp.local_entries(grp.jac_sparsity, grp.n_out, rows_are_inputs=False)
+            r, g_rows, w_cols, coef = _pairs(G_t, y_offset + out_rows, A, in_rows)
+            for part, v in zip(jac_parts, (g_rows, w_cols, jac_offset + r, coef), strict=True):
+                part.append(v)
+            # Hessian: H[p, q] += A[x_i, p] H_local[i, j] A[x_j, q]
+            rows, cols = grp.local_entries(grp.hess_sparsity, grp.n_in, rows_are_inputs=True)
+            r, p, q, coef = _pairs(A, rows, A, cols)
+            for part, v in zip(hess_parts, (p, q, hess_offset + r, coef), strict=True):
+                part.append(v)
+            y_offset += grp.n_out * grp.n
+            jac_offset += grp.jac_sparsity.nnz() * grp.n
+            hess_offset += grp.hess_sparsity.nnz() * grp.n
+        jac = [np.concatenate(v) for v in jac_parts]
+        hess = [np.concatenate(v) for v in hess_parts]
+        self.jac_sparsity, self.M_jac, self.P_jac = _nonzero_map(
+            (self.n_g, self.n_w), jac0, *jac, jac_offset, upper=False
+        )
+        self.hess_sparsity, self.M_hess, self.P_hess = _nonzero_map(
+            (self.n_w, self.n_w), hess0, *hess, hess_offset, upper=True
+        )
 
     def functions(self) -> tuple[dict, dict]:
         """(the NLP `{x, f, g}` on MX symbols, the ``jac_g`` and ``hess_lag`` options; built once)."""
@@ -137,23 +221,28 @@ class AssembledNlp:
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
         y = ca.vertcat(*(grp.outputs(x) for grp in self.groups))
         g = self._g0(x) + ca.mtimes(self.G, y)
-        jac_locals = [grp.local_jac.map(grp.n)(*grp.arguments(x)) for grp in self.groups]
+        f = self._f0(x) + ca.mtimes(self.F, y)
+        jac_locals = ca.vertcat(*(ca.vec(grp.local_jac.map(grp.n)(*grp.arguments(x))) for grp in self.groups))
         mus, row = [], 0
         mu_all = ca.mtimes(self.G.T, lam_g) + lam_f * self.F.T
         for grp in self.groups:
             size = grp.n_out * grp.n
             mus.append(ca.reshape(mu_all[row : row + size], grp.n_out, grp.n))
             row += size
-        hess_locals = [
-            grp.local_hess.map(grp.n)(*grp.arguments(x), mu) for grp, mu in zip(self.groups, mus, strict=True)
-        ]
-        jac_g = ca.Function("jac_g", [x, p], [g, self._jac(x, *jac_locals)], ["x", "p"], ["g", "jac_g_x"])
+        hess_locals = ca.vertcat(
+            *(
+                ca.vec(grp.local_hess.map(grp.n)(*grp.arguments(x), mu))
+                for grp, mu in zip(self.groups, mus, strict=True)
+            )
+        )
+        jac = ca.MX(self.jac_sparsity, ca.mtimes(self.M_jac, jac_locals) + ca.mtimes(self.P_jac, self._jac0(x)))
+        hess_nz = ca.mtimes(self.M_hess, hess_locals) + ca.mtimes(self.P_hess, self._hess0(x, lam_f, lam_g))
+        jac_g = ca.Function("jac_g", [x, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
         hess_lag = ca.Function(
             "hess_lag",
             [x, p, lam_f, lam_g],
-            [self._hess(x, lam_f, lam_g, *hess_locals)],
+            [ca.MX(self.hess_sparsity, hess_nz)],
             ["x", "p", "lam_f", "lam_g"],
             ["hess_gamma_x_x"],
         )
-        f = self._f0(x) + ca.mtimes(self.F, y)
         return {"x": x, "f": f, "g": g}, {"jac_g": jac_g, "hess_lag": hess_lag}
