@@ -250,7 +250,10 @@ class NlpFormulation:
     one scalar graph, which IPOPT's setup differentiates) or ``casadi.MX`` (the same rows, with
     the per-point kernels of `kernels` kept as calls: TrotForward lifted, 35 k graph nodes instead
     of 253 k; not used by `plan` yet: casadi's MX derivatives of per-point calls are slower to set
-    up and to evaluate than the SX ones, see `benchmarks/to_profile.py`).
+    up and to evaluate than the SX ones, see `benchmarks/to_profile.py`). `record_kernels` (SX
+    only) records the batched kernel calls instead of inlining them: `g` and `f` then hold symbols
+    for their outputs, and `assembled` gives IPOPT's functions (`planners.to.assembly`; what `plan`
+    builds).
     """
 
     def __init__(

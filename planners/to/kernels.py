@@ -9,6 +9,10 @@ Function, so the NLP's graph -- and the derivatives casadi generates for IPOPT, 
 generated once per kernel instead of once per point -- stay small (TOWR's constraint-per-node
 classes play this role in C++).
 
+`plan` uses a third way (`planners.to.assembly`): the calls marked ``batch`` are recorded, their
+arguments are affine in the decision vector, and the NLP's Jacobian and Hessian are assembled from
+each kernel's local derivatives at all its calls.
+
 `Kernels` holds one NLP's kernels: a kernel may close over the NLP's terrain, so they are not
 shared between NLPs.
 """

@@ -117,8 +117,9 @@ def _solver(nlp: NlpFormulation, options: dict) -> ca.Function:
 
     The start and goal poses enter the NLP only through variable bounds and the initial point, so
     scenarios of one family (gait, terrain, duration) share one expression graph: its serialized
-    form keys a small in-process cache, which saves nlpsol's setup (~13 s for a trot) on each
-    solve after the first (dataset generation, benchmarks)."""
+    form keys a small in-process cache, which saves nlpsol's setup on each solve after the first
+    (dataset generation, benchmarks): 13-81 s with casadi's derivatives, under 1 s with the
+    assembled ones (a recorded NLP, `planners.to.assembly`)."""
     key = hashlib.sha256((nlp.graph_hash + repr(sorted(options.items()))).encode()).hexdigest()
     if key not in _SOLVERS:
         if len(_SOLVERS) >= _SOLVER_CACHE_SIZE:
