@@ -192,7 +192,7 @@ def plan(
     guess, schedule = _guess(scenario, robot, mass, initial_guess)
     t0 = time.perf_counter()
     nlp = NlpFormulation(scenario, robot, schedule, guess, config, model=model, record_kernels=ASSEMBLED)
-    if ASSEMBLED:
+    if nlp.recorded:  # (a config without kernel rows and costs is solved as it is)
         nlp.assembled().functions()
     build_s = time.perf_counter() - t0
     w0 = _initial_point(nlp, initial_guess)
