@@ -192,6 +192,16 @@ def test_assembled_derivatives_are_casadis(params, lift):
         NlpFormulation(scenario, params, schedule, guess, config, symbols=ca.MX, record_kernels=True)
 
 
+def test_a_config_without_kernel_rows_is_solved_unassembled():
+    """With no kernel calls to record (no dynamics, kinematic, torque or speed rows, no wheel
+    costs) `plan` solves the NLP with casadi's derivatives: the contact rows it has are met."""
+    config = TOConfig(constraints=("terrain", "rolling", "unilateral", "friction"), costs={"base_acc": 1e-3})
+    result = plan(make_scenario("Drive", duration=1.0, goal_xy=(0.8, 0.0)), config=config, check=False)
+    assert not result.nlp.recorded and result.stats["success"]
+    g = np.asarray(result.nlp.constraint_function()(result.w)).ravel()
+    assert np.all(g >= result.nlp.lbg - 1e-6) and np.all(g <= result.nlp.ubg + 1e-6)
+
+
 def test_goal_sensitivity_predicts_a_nearby_solution(short_trot):
     """The first-order prediction w + dw/dp dp of the solution for a goal moved by dp (4 mm,
     -3 mm, 5 mrad) is much closer to that solution than w itself."""
