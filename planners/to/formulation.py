@@ -32,7 +32,7 @@ import numpy as np
 from planners.to.constraints import CONSTRAINTS
 from planners.to.costs import COSTS
 from planners.to.kernels import Kernels
-from planners.to.splines import NEVER, active, euler_rates_matrix, hermite, piecewise
+from planners.to.splines import NEVER, active, euler_rates_matrix, hermite, piecewise, select_spline
 from planners.to.variables import VariableLayout
 from wl_envs.constants import STANDARD_GRAVITY
 from wl_envs.errors import ConfigError
@@ -655,32 +655,14 @@ class NlpFormulation:
         return self._piecewise_subset(t, polys, F, dF)[0]
 
     def _piecewise_subset(self, t, polys, nodes, derivs):
-        """The spline at t among the candidate polynomials: the active one's nodes, start and
-        duration are selected by 0/1 factors, then one cubic is evaluated (zero if none is
-        active). The spline's final polynomial has no upper end (see `piecewise`). One kernel per
-        candidate count and open-ended flags."""
+        """The spline at t among the candidate polynomials (`select_spline`: zero where none is
+        active; the spline's final polynomial has no upper end, see `piecewise`). One kernel per
+        candidate count."""
         if not polys:  # certainly outside the spline here (a force in a swing)
             zero = type(nodes[0]).zeros(nodes[0].shape)
             return zero, zero, zero
-        open_end = tuple(poly.node + 2 == len(nodes) for poly in polys)
-        ends = ((nodes, 0), (derivs, 0), (nodes, 1), (derivs, 1))
-        columns = [ca.horzcat(*(X[poly.node + d] for poly in polys)) for X, d in ends]
-        times = [ca.horzcat(*(getattr(poly, a) for poly in polys)) for a in ("start", "end", "duration")]
-
-        def select(x0s, v0s, x1s, v1s, starts, ends, durations, t):
-            x0 = v0 = x1 = v1 = start = 0
-            duration, any_active = 0, 0
-            for k, last in enumerate(open_end):
-                on = active(t, starts[k], ends[k], open_end=last)
-                x0, v0 = x0 + on * x0s[:, k], v0 + on * v0s[:, k]
-                x1, v1 = x1 + on * x1s[:, k], v1 + on * v1s[:, k]
-                start, duration, any_active = start + on * starts[k], duration + on * durations[k], any_active + on
-            # a time outside every candidate has no active polynomial: evaluate a dummy unit cubic of zeros
-            duration = duration + (1 - any_active)
-            return hermite(x0, v0, x1, v1, duration, t - start)
-
-        name = "spline_" + "".join("1" if last else "0" for last in open_end)
-        return self.kernels(name, select, [*columns, *times, t])
+        args = self.selection_args(t, polys, nodes, derivs, len(polys))
+        return self.kernels(f"spline_{len(polys)}", select_spline, args)
 
     def selection_args(self, t, polys, nodes, derivs, pad: int) -> list:
         """The arguments of `select_spline` for the spline (`nodes`, `derivs`) at `t` among the
