@@ -107,7 +107,8 @@ class KernelGroup:
         self.b = np.asarray(ca.evalf(ca.substitute(x, w, ca.DM.zeros(w.shape)))).ravel()
         inputs = function.sx_in()
         # the inputs that vary with w at some call (not a point's constants): the local derivatives' own
-        counts = np.diff(_scipy(self.A).indptr).reshape(self.n, self.n_in)
+        self.A_csr = _scipy(self.A)
+        counts = np.diff(self.A_csr.indptr).reshape(self.n, self.n_in)
         self.variable = np.flatnonzero(counts.any(axis=0))
         flat = ca.vertcat(*(ca.vec(a) for a in inputs))[self.variable.tolist()]
         outputs = ca.vertcat(*(ca.vec(o) for o in function.call(inputs)))
@@ -187,7 +188,7 @@ class AssembledNlp:
         jac_parts, hess_parts = [[], [], [], []], [[], [], [], []]
         y_offset = jac_offset = hess_offset = 0
         for grp in self.groups:
-            A = _scipy(grp.A)
+            A = grp.A_csr
             # Jacobian: d g_r / d w_q += G[r, y] J_local[i, j] A[x_j, q], y the call's output i
             out_rows, in_rows = grp.local_entries(grp.jac_sparsity, grp.n_out, rows_are_inputs=False)
             r, g_rows, w_cols, coef = _pairs(G_t, y_offset + out_rows, A, in_rows)

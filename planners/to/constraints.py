@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from planners.to.joint_speed import LegGeometry, leg_geometry, leg_joint_rates
+from planners.to.kernels import with_state
 from planners.to.splines import euler_rates_matrix, hermite, rotation_matrix, select_spline
 from wl_envs.constants import FRICTION_FACETS, GRAVITY_W, STANDARD_GRAVITY
 from wl_envs.robot.params import LEGS
@@ -155,19 +156,9 @@ def kinematic_range(nlp: NlpFormulation) -> None:
                 time = poly.start + f * d
                 source, state, state_args = nlp.base_state_source(time, nlp.time_window(i, poly.phase, frac, frac))
                 args = [P[k], V[k], P[k + 1], V[k + 1], d, f, *state_args, nlp.nominal_contact_B[i]]
-                fn = _with_state(_box_offset, 6, len(state_args), state)
+                fn = with_state(_box_offset, 6, len(state_args), state)
                 (rel,) = nlp.kernels(f"kinematic_range_{source}", fn, args, batch=True)
                 nlp.add("kinematic_range", rel, low, high, time)
-
-
-def _with_state(point, before: int, n_state: int, state):
-    """`point` with the base state's arguments (after the first `before`) turned into the state
-    (`NlpFormulation.base_state_source`)."""
-
-    def fn(*args):
-        return point(*args[:before], *state(*args[before : before + n_state]), *args[before + n_state :])
-
-    return fn
 
 
 def _box_offset(x0, v0, x1, v1, d, f, pos, eul, vel, erate, nominal):
@@ -256,7 +247,7 @@ def hip_torque(nlp: NlpFormulation) -> None:
         for j, node, fnode, time, frac in contact_nodes(nlp, i):
             source, state, state_args = nlp.base_state_source(time, nlp.time_window(i, j, frac, frac))
             args = [P[node], F[fnode], *state_args, haa_B, hfe_B]
-            fn = _with_state(_hip_torques, 2, len(state_args), state)
+            fn = with_state(_hip_torques, 2, len(state_args), state)
             (rows,) = nlp.kernels(f"hip_torque_{source}", fn, args, batch=True)
             nlp.add("hip_torque", rows / limit, -1.0, 1.0, time)
 
@@ -366,7 +357,7 @@ def joint_speed_terms(nlp: NlpFormulation) -> list:
                 point = partial(_joint_speed_point, nlp, contact)
                 rates, rolling = nlp.kernels(
                     f"joint_speed_{'contact' if contact else 'swing'}_{source}",
-                    _with_state(point, 6, len(state_args), state),
+                    with_state(point, 6, len(state_args), state),
                     [P[k], V[k], P[k + 1], V[k + 1], d, f, *state_args, ends, frac, geometry],
                     batch=True,
                 )

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 
+from planners.to.kernels import with_state
 from planners.to.splines import hermite, rotation_matrix
 from wl_envs.robot.params import LEGS
 
@@ -62,11 +63,7 @@ def _node_term(nlp: NlpFormulation, name: str, term, before: list, source) -> ca
     """One node's cost term, `term(*before, pos, eul, vel, erate)`, as a batched kernel call
     taking the base state by its source (`NlpFormulation.base_state_source`)."""
     tag, state, args = source
-    n = len(before)
-
-    def fn(*a):
-        return term(*a[:n], *state(*a[n:]))
-
+    fn = with_state(term, len(before), len(args), state)
     return nlp.kernels(f"{name}_{tag}", fn, [*before, *args], batch=True)[0]
 
 

@@ -39,6 +39,17 @@ def shape_of(a) -> tuple[int, int]:
     raise ValueError(f"a kernel argument must be a scalar, vector or matrix, got shape {a.shape}")
 
 
+def with_state(point: Callable, before: int, n_state: int, state: Callable) -> Callable:
+    """`point` with its base-state arguments (the `n_state` after the first `before`) turned into
+    the state by `state` (`planners.to.formulation.NlpFormulation.base_state_source`), so a kernel
+    takes the state by its source."""
+
+    def fn(*args):
+        return point(*args[:before], *state(*args[before : before + n_state]), *args[before + n_state :])
+
+    return fn
+
+
 class Kernels:
     """Kernels built on first use and cached by name and argument shapes."""
 
