@@ -100,8 +100,8 @@ def _plot_predictions(policy: ExpertPolicy, env: WheeledLeggedEnv, path: Path) -
 
 def _linearization_cost(n_knots: int = 20, calls: int = 100) -> dict:
     """The MPC's mapped RK4 linearization per update [ms]: casadi's VM vs the compiled C."""
-    from controllers.codegen import compiled
     from controllers.mpc import _srb_step_linearization
+    from wl_envs.codegen import compiled
     from wl_envs.robot.control_model import ControlModel
     from wl_envs.robot.params import default_robot_params
 

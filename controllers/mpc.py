@@ -36,7 +36,7 @@ targets.
 
 **Real-time iteration**: at each update the RK4 steps are linearized about the previous plan
 shifted in time (the reference before the first plan) with casadi-generated derivatives, mapped
-over the horizon and compiled to C (`controllers.codegen`), and one QP is solved.
+over the horizon and compiled to C (`wl_envs.codegen`), and one QP is solved.
 
 **Cost**: tracking of the reference base pose and twist (quadratic, `MpcConfig` weights), of the
 reference forces (this penalizes force changes the plan did not ask for), and of the reference
@@ -65,7 +65,6 @@ import numpy as np
 import osqp
 import pinocchio as pin
 
-from controllers.codegen import compiled_numpy
 from controllers.mpc_terms import (
     F_SCALE,
     BaseAcceleration,
@@ -80,6 +79,7 @@ from controllers.mpc_terms import (
 )
 from controllers.qp_terms import FRICTION_FACETS, VariableLayout
 from controllers.reference import ControlReference
+from wl_envs.codegen import compiled_numpy
 from wl_envs.errors import ConfigError
 from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.params import LEGS

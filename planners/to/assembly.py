@@ -17,7 +17,7 @@ mu = G' lam_g + lam_f F'. Each kernel's local Jacobian and Hessian is generated 
 few inputs, and evaluated at all its points by one mapped call; the products with the constant
 A, G are sparse linear maps, computed once in numpy (`_pairs`): the nonzeros of the Jacobian and
 of the Hessian are one sparse matrix-vector product each of the local derivatives' nonzeros.
-IPOPT gets them through `casadi.nlpsol`'s ``jac_g`` and ``hess_lag`` options. What is left of
+IPOPT gets them through `casadi.nlpsol`'s ``grad_f``, ``jac_g`` and ``hess_lag`` options. What is left of
 casadi's setup is the small graphs'.
 """
 
@@ -28,6 +28,12 @@ import numpy as np
 import scipy.sparse as sp
 
 from planners.to.formulation import NlpFormulation
+from wl_envs.codegen import codegen_enabled, compiled_many, library_path
+
+CODEGEN_FLAGS = ("-O0",)
+"""gcc's flags for the kernels' local derivatives (`wl_envs.codegen`). Measured on TrotForward
+(exploratory; its 20 kernels and their 40 local derivatives): ``-O0`` builds in 14 s on two cores
+and evaluates the Hessian in 30 ms against 78 ms in casadi's VM; ``-O1`` builds in 62 s for 24 ms."""
 
 
 def _constant(expr: ca.SX, symbols: ca.SX, what: str) -> ca.DM:
@@ -86,6 +92,26 @@ def _nonzero_map(shape, base: ca.Sparsity, rows, cols, sources, coefficients, n_
     return union, _casadi(M), _casadi(P)
 
 
+def _pack(value):
+    """`value` for pickling: a DM or Sparsity as plain lists and arrays (casadi's own serialized
+    form of a 800 k-entry map is 38 MB of text and takes 0.5 s to read back)."""
+    if isinstance(value, (ca.DM, ca.Sparsity)):
+        sparsity = value.sparsity() if isinstance(value, ca.DM) else value
+        packed = {"shape": sparsity.shape, "colind": sparsity.colind(), "row": sparsity.row()}
+        if isinstance(value, ca.DM):
+            packed["nonzeros"] = np.asarray(value.nonzeros(), float)
+        return ("casadi", packed)
+    return value
+
+
+def _unpack(value):
+    if isinstance(value, tuple) and len(value) == 2 and value[0] == "casadi":
+        p = value[1]
+        sparsity = ca.Sparsity(p["shape"][0], p["shape"][1], p["colind"], p["row"])
+        return ca.DM(sparsity, p["nonzeros"]) if "nonzeros" in p else sparsity
+    return value
+
+
 def _casadi(m: sp.csr_matrix) -> ca.DM:
     m = m.tocsc()
     m.sort_indices()
@@ -115,11 +141,54 @@ class KernelGroup:
         self.n_out = outputs.numel()
         jac = ca.jacobian(outputs, flat)
         mu = ca.SX.sym("mu", self.n_out)
-        hess, _ = ca.hessian(ca.dot(mu, outputs), flat)
+        hess = ca.triu(ca.hessian(ca.dot(mu, outputs), flat)[0])  # symmetric: its upper triangle (`_maps`)
         self.jac_sparsity, self.hess_sparsity = jac.sparsity(), hess.sparsity()
         name = function.name()
         self.local_jac = ca.Function(f"{name}_jac", inputs, [ca.vertcat(*jac.nonzeros())])
         self.local_hess = ca.Function(f"{name}_hess", [*inputs, mu], [ca.vertcat(*hess.nonzeros())])
+
+    _STATE = ("function", "n", "shapes", "n_in", "n_out", "A", "b", "variable", "jac_sparsity", "hess_sparsity",
+              "local_jac", "local_hess")  # fmt: skip
+
+    _FUNCTIONS = ("function", "local_jac", "local_hess")
+
+    def state(self) -> dict:
+        """What `AssembledNlp.functions` needs of the group (`AssembledNlp.state`); the functions
+        serialized, and deserialized on first use (`__getattr__`): where their compiled libraries
+        are cached, they are never needed."""
+        state = {k: _pack(getattr(self, k)) for k in self._STATE if k not in self._FUNCTIONS}
+        state["serialized"] = {k: getattr(self, k).serialize() for k in self._FUNCTIONS}
+        state["names"] = {k: getattr(self, k).name() for k in self._FUNCTIONS}
+        return state
+
+    @classmethod
+    def from_state(cls, state: dict) -> KernelGroup:
+        self = cls.__new__(cls)
+        for k, v in state.items():
+            setattr(self, k, v if k in ("serialized", "names") else _unpack(v))
+        return self
+
+    def __getattr__(self, name: str):
+        # only for a group loaded by `from_state`, whose functions are kept serialized until used
+        serialized = self.__dict__.get("serialized")
+        if serialized is None or name not in serialized:
+            raise AttributeError(name)
+        function = ca.Function.deserialize(serialized[name])
+        setattr(self, name, function)
+        return function
+
+    def library(self, which: str, flags: tuple[str, ...]):
+        """Where the compiled library of the group's function `which` (one of `_FUNCTIONS`) is
+        cached (`wl_envs.codegen.library_path`), from its serialized form: nothing deserialized."""
+        serialized = self.__dict__.get("serialized")
+        if serialized is None:
+            function = getattr(self, which)
+            return library_path(function.name(), function.serialize(), flags)
+        return library_path(self.names[which], serialized[which], flags)
+
+    def name_of(self, which: str) -> str:
+        names = self.__dict__.get("names")
+        return names[which] if names is not None else getattr(self, which).name()
 
     def arguments(self, w: ca.MX) -> list[ca.MX]:
         """The kernel's inputs at every call, side by side (`casadi.Function.map`'s layout)."""
@@ -130,9 +199,10 @@ class KernelGroup:
             row += rows * cols
         return out
 
-    def outputs(self, w: ca.MX) -> ca.MX:
-        """The kernel's outputs at every call, call by call (one column each, flattened)."""
-        results = self.function.map(self.n)(*self.arguments(w))
+    def outputs(self, arguments: list[ca.MX]) -> ca.MX:
+        """The kernel's outputs at every call (`arguments`: as `arguments` gives them), call by
+        call (one column each, flattened)."""
+        results = self.function.map(self.n)(*arguments)
         results = results if isinstance(results, tuple) else (results,)
         return ca.vec(ca.vertcat(*(ca.reshape(r, -1, self.n) for r in results)))
 
@@ -148,7 +218,7 @@ class KernelGroup:
 
 class AssembledNlp:
     """An `NlpFormulation` built with ``record_kernels=True`` as casadi functions for IPOPT: the
-    MX cost and rows (`x`, `f`, `g`) and the assembled ``jac_g`` and ``hess_lag``."""
+    MX cost and rows (`x`, `f`, `g`) and the assembled ``grad_f``, ``jac_g`` and ``hess_lag``."""
 
     def __init__(self, nlp: NlpFormulation):
         if not nlp.kernels.records:
@@ -171,6 +241,7 @@ class AssembledNlp:
         self.n_w, self.n_g = w.numel(), nlp.g.numel()
         lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self.n_g)
         self._f0 = ca.Function("f0", [w], [f0])
+        self._grad0 = ca.Function("grad0", [w], [ca.gradient(f0, w)])
         self._g0 = ca.Function("g0", [w], [g0])
         jac0 = ca.jacobian(g0, w)
         hess0 = ca.triu(ca.hessian(lam_f * f0 + ca.dot(lam_g, g0), w)[0])
@@ -180,12 +251,30 @@ class AssembledNlp:
         self.graph = ca.Function("nlp", [w, placeholders], [nlp.f, nlp.g, *(grp.x for grp in self.groups)])
         """The structure (`NlpFormulation.graph_hash`): the cost, the rows and every kernel call's arguments."""
         self.nlp = nlp
-        self._functions = None
+        self._functions: tuple | None = None  # (compiled, functions)
+
+    _STATE = ("n_w", "n_g", "G", "F", "_f0", "_g0", "_grad0", "_jac0", "_hess0", "jac_sparsity", "M_jac", "P_jac",
+              "M_grad", "hess_sparsity", "M_hess", "P_hess")  # fmt: skip
+
+    def state(self) -> dict:
+        """What `functions` needs, picklable (`planners.to.nlp_cache`): no expression graph."""
+        return {"groups": [grp.state() for grp in self.groups], **{k: _pack(getattr(self, k)) for k in self._STATE}}
+
+    @classmethod
+    def from_state(cls, state: dict) -> AssembledNlp:
+        """The assembly of `state` (as `state` gives it), without its NLP (`nlp` and `graph` None)."""
+        self = cls.__new__(cls)
+        self.groups = [KernelGroup.from_state(g) for g in state["groups"]]
+        for k in self._STATE:
+            setattr(self, k, _unpack(state[k]))
+        self.nlp = self.graph = self._functions = None
+        return self
 
     def _maps(self, jac0: ca.Sparsity, hess0: ca.Sparsity) -> None:
         """The constant sparse maps from the local derivatives' nonzeros to the NLP's."""
         G_t = _scipy(self.G.T)  # rows: the kernel outputs, columns: the NLP's rows
-        jac_parts, hess_parts = [[], [], [], []], [[], [], [], []]
+        F_t = _scipy(self.F.T)  # the cost's, one column
+        jac_parts, hess_parts, grad_parts = [[], [], [], []], [[], [], [], []], [[], [], []]
         y_offset = jac_offset = hess_offset = 0
         for grp in self.groups:
             A = grp.A_csr
@@ -194,14 +283,24 @@ class AssembledNlp:
             r, g_rows, w_cols, coef = _pairs(G_t, y_offset + out_rows, A, in_rows)
             for part, v in zip(jac_parts, (g_rows, w_cols, jac_offset + r, coef), strict=True):
                 part.append(v)
-            # Hessian: H[p, q] += A[x_i, p] H_local[i, j] A[x_j, q]
+            # gradient of the cost: d f / d w_q += F[y] J_local[i, j] A[x_j, q]
+            r, _, w_cols, coef = _pairs(F_t, y_offset + out_rows, A, in_rows)
+            for part, v in zip(grad_parts, (w_cols, jac_offset + r, coef), strict=True):
+                part.append(v)
+            # Hessian: H[p, q] += A[x_i, p] H_local[i, j] A[x_j, q]; the local Hessian is its upper
+            # triangle, so an entry off its diagonal stands for (i, j) and (j, i)
             rows, cols = grp.local_entries(grp.hess_sparsity, grp.n_in, rows_are_inputs=True)
+            source = np.arange(len(rows))
+            off = rows != cols
+            rows, cols, source = np.r_[rows, cols[off]], np.r_[cols, rows[off]], np.r_[source, source[off]]
             r, p, q, coef = _pairs(A, rows, A, cols)
-            for part, v in zip(hess_parts, (p, q, hess_offset + r, coef), strict=True):
+            for part, v in zip(hess_parts, (p, q, hess_offset + source[r], coef), strict=True):
                 part.append(v)
             y_offset += grp.n_out * grp.n
             jac_offset += grp.jac_sparsity.nnz() * grp.n
             hess_offset += grp.hess_sparsity.nnz() * grp.n
+        cols, sources, coef = (np.concatenate(v) for v in grad_parts)
+        self.M_grad = _casadi(sp.csr_matrix((coef, (cols, sources)), shape=(self.n_w, jac_offset)))
         jac = [np.concatenate(v) for v in jac_parts]
         hess = [np.concatenate(v) for v in hess_parts]
         self.jac_sparsity, self.M_jac, self.P_jac = _nonzero_map(
@@ -211,19 +310,49 @@ class AssembledNlp:
             (self.n_w, self.n_w), hess0, *hess, hess_offset, upper=True
         )
 
-    def functions(self) -> tuple[dict, dict]:
-        """(the NLP `{x, f, g}` on MX symbols, the ``jac_g`` and ``hess_lag`` options; built once)."""
-        if self._functions is None:
-            self._functions = self._build_functions()
-        return self._functions
+    def functions(self, compiled: bool = True) -> tuple[dict, dict]:
+        """(the NLP `{x, f, g}` on MX symbols, the ``grad_f``, ``jac_g`` and ``hess_lag`` options;
+        built once).
 
-    def _build_functions(self) -> tuple[dict, dict]:
+        `compiled`: the kernels' local derivatives as compiled C (`wl_envs.codegen`, cached on
+        disk by their serialized form, so the scenarios that share a kernel share its library;
+        casadi's VM without a compiler), else in casadi's VM. The kernels themselves stay in the
+        VM (a twentieth of the time): IPOPT's interface differentiates f and g once at setup for
+        its final multipliers, and a compiled function has no derivatives."""
+        if self._functions is None or self._functions[0] != compiled:
+            self._functions = (compiled, self._build_functions(compiled))
+        return self._functions[1]
+
+    def local_derivatives(self, compiled: bool) -> list[tuple[ca.Function, ca.Function]]:
+        """Per group: the kernel's local Jacobian and Hessian (compiled: see `functions`)."""
+        which = ("local_jac", "local_hess")
+        out: list[list] = [[None, None] for _ in self.groups]
+        todo = []  # (group, function) not loaded from the cache
+        for i, grp in enumerate(self.groups):
+            for j, name in enumerate(which):
+                library = grp.library(name, CODEGEN_FLAGS) if compiled and codegen_enabled() else None
+                if library is not None and library.exists():
+                    out[i][j] = ca.external(grp.name_of(name), str(library))
+                else:
+                    todo.append((i, j, getattr(grp, name)))
+        functions = [f for _, _, f in todo]
+        if compiled and functions:
+            functions = compiled_many(functions, CODEGEN_FLAGS)
+        for (i, j, _), f in zip(todo, functions, strict=True):
+            out[i][j] = f
+        return [tuple(fns) for fns in out]
+
+    def _build_functions(self, compiled: bool) -> tuple[dict, dict]:
         x, p = ca.MX.sym("x", self.n_w), ca.MX.sym("p", 0)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
-        y = ca.vertcat(*(grp.outputs(x) for grp in self.groups))
+        kernels = self.local_derivatives(compiled)
+        args = [grp.arguments(x) for grp in self.groups]
+        y = ca.vertcat(*(grp.outputs(a) for grp, a in zip(self.groups, args, strict=True)))
         g = self._g0(x) + ca.mtimes(self.G, y)
         f = self._f0(x) + ca.mtimes(self.F, y)
-        jac_locals = ca.vertcat(*(ca.vec(grp.local_jac.map(grp.n)(*grp.arguments(x))) for grp in self.groups))
+        jac_locals = ca.vertcat(
+            *(ca.vec(jac.map(grp.n)(*a)) for grp, a, (jac, _) in zip(self.groups, args, kernels, strict=True))
+        )
         mus, row = [], 0
         mu_all = ca.mtimes(self.G.T, lam_g) + lam_f * self.F.T
         for grp in self.groups:
@@ -232,13 +361,15 @@ class AssembledNlp:
             row += size
         hess_locals = ca.vertcat(
             *(
-                ca.vec(grp.local_hess.map(grp.n)(*grp.arguments(x), mu))
-                for grp, mu in zip(self.groups, mus, strict=True)
+                ca.vec(hess.map(grp.n)(*a, mu))
+                for grp, a, (_, hess), mu in zip(self.groups, args, kernels, mus, strict=True)
             )
         )
         jac = ca.MX(self.jac_sparsity, ca.mtimes(self.M_jac, jac_locals) + ca.mtimes(self.P_jac, self._jac0(x)))
         hess_nz = ca.mtimes(self.M_hess, hess_locals) + ca.mtimes(self.P_hess, self._hess0(x, lam_f, lam_g))
         jac_g = ca.Function("jac_g", [x, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
+        grad = self._grad0(x) + ca.mtimes(self.M_grad, jac_locals)
+        grad_f = ca.Function("grad_f", [x, p], [f, grad], ["x", "p"], ["f", "grad_f_x"])
         hess_lag = ca.Function(
             "hess_lag",
             [x, p, lam_f, lam_g],
@@ -246,4 +377,4 @@ class AssembledNlp:
             ["x", "p", "lam_f", "lam_g"],
             ["hess_gamma_x_x"],
         )
-        return {"x": x, "f": f, "g": g}, {"jac_g": jac_g, "hess_lag": hess_lag}
+        return {"x": x, "f": f, "g": g}, {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag}

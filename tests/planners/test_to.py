@@ -160,9 +160,10 @@ def test_kernel_calls_in_mx_are_the_same_nlp(params, name, lift):
 
 @pytest.mark.parametrize("lift", [False, True])
 def test_assembled_derivatives_are_casadis(params, lift):
-    """The rows, their Jacobian and the Lagrangian's Hessian assembled from the kernels' points
-    (`planners.to.assembly`, what `plan` gives IPOPT) equal casadi's differentiation of the
-    inlined graph at a perturbed point, to rounding (1e-12 relative)."""
+    """The rows, the cost's gradient, the rows' Jacobian and the Lagrangian's Hessian assembled
+    from the kernels' points (`planners.to.assembly`, what `plan` gives IPOPT: the local
+    derivatives compiled, and in casadi's VM) equal casadi's differentiation of the inlined graph
+    at a perturbed point, to rounding (1e-12 relative)."""
     scenario = make_scenario("TrotForward", duration=1.2, goal_xy=(0.3, 0.0))
     guess, schedule = heuristic_guess(scenario, params, params.total_mass)
     config = TOConfig(lift_base_states=lift)
@@ -171,21 +172,28 @@ def test_assembled_derivatives_are_casadis(params, lift):
     assert recorded.recorded and not inline.recorded
     groups = recorded.assembled().groups
     assert {g.function.name().split("_")[0] for g in groups} >= {"dynamics", "kinematic", "hip", "joint"}
-    problem, derivatives = recorded.assembled().functions()
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", inline.g.numel())
     hessian, _ = ca.hessian(lam_f * inline.f + ca.dot(lam_g, inline.g), inline.w)
     reference = ca.Function(
-        "ref", [inline.w, lam_f, lam_g], [inline.f, inline.g, ca.jacobian(inline.g, inline.w), ca.triu(hessian)]
+        "ref",
+        [inline.w, lam_f, lam_g],
+        [inline.f, inline.g, ca.gradient(inline.f, inline.w), ca.jacobian(inline.g, inline.w), ca.triu(hessian)],
     )
     rng = np.random.default_rng(3)
     w = np.clip(inline.w0 + 0.01 * rng.standard_normal(inline.w0.size), inline.lbw, inline.ubw)
     lam = rng.standard_normal(inline.g.numel())
-    f_ref, g_ref, jac_ref, hess_ref = (np.asarray(ca.densify(v)) for v in reference(w, 0.7, lam))
-    f, g = (np.asarray(v) for v in ca.Function("fg", [problem["x"]], [problem["f"], problem["g"]])(w))
-    _, jac = derivatives["jac_g"](w, [])
-    hess = derivatives["hess_lag"](w, [], 0.7, lam)
-    for value, ref in ((f, f_ref), (g, g_ref), (ca.densify(jac), jac_ref), (ca.densify(hess), hess_ref)):
-        assert np.abs(np.asarray(value) - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+    refs = [np.asarray(ca.densify(v)) for v in reference(w, 0.7, lam)]
+    for compiled in (True, False):
+        problem, derivatives = recorded.assembled().functions(compiled)
+        if compiled:  # every local derivative is a compiled library (a compiler is at hand here)
+            locals_ = recorded.assembled().local_derivatives(True)
+            assert all(f.class_name() == "External" for fns in locals_ for f in fns)
+        f, g = ca.Function("fg", [problem["x"]], [problem["f"], problem["g"]])(w)
+        _, grad = derivatives["grad_f"](w, [])
+        _, jac = derivatives["jac_g"](w, [])
+        hess = derivatives["hess_lag"](w, [], 0.7, lam)
+        for value, ref in zip((f, g, grad, jac, hess), refs, strict=True):
+            assert np.abs(np.asarray(ca.densify(value)) - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
     np.testing.assert_array_equal(recorded.lbg, inline.lbg)
     np.testing.assert_array_equal(recorded.w0, inline.w0)
     with pytest.raises(ConfigError, match="record_kernels needs SX"):

@@ -2,11 +2,11 @@
 
 casadi's virtual machine evaluates the MPC's mapped linearization about ten times slower than
 the same function generated as C (`casadi.CodeGenerator`), built with ``gcc -O2`` and loaded
-with `casadi.external` (`benchmarks/mpc_benchmark.py` times both). Building takes seconds, so
-the library is cached in ``$WL_ENVS_CACHE`` (default: ``<tmp>/wl_envs_codegen``) under a hash
-of the function's serialized form. Without a C compiler (or with ``WL_ENVS_NO_CODEGEN=1``) the
-function is used as it is, with a warning.
-"""
+with `casadi.external` (`benchmarks/mpc_benchmark.py` times both); the TO's kernels' local
+derivatives (`planners.to.assembly`), built with ``gcc -O0``, about 2.5x. Building takes seconds,
+so each library is cached in ``$WL_ENVS_CACHE`` (default: ``<tmp>/wl_envs_codegen``) under a hash
+of the function's serialized form, casadi's version and the flags. Without a C compiler (or with
+``WL_ENVS_NO_CODEGEN=1``) the function is used as it is, with a warning."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ import shutil
 import subprocess
 import tempfile
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import casadi as ca
@@ -111,42 +112,88 @@ def cache_dir() -> Path:
     return Path(os.environ.get("WL_ENVS_CACHE", Path(tempfile.gettempdir()) / "wl_envs_codegen"))
 
 
-def compiled(function: ca.Function) -> ca.Function:
+def compiled(function: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
     """`function` as compiled C when a compiler is at hand (see the module docstring)."""
-    library = _library(function)
-    return function if library is None else ca.external(function.name(), str(library))
+    return compiled_many([function], flags)[0]
 
 
-def _library(function: ca.Function) -> Path | None:
-    """The cached shared library of `function` (built on first use), or None without a compiler
-    (or with ``WL_ENVS_NO_CODEGEN``)."""
-    if os.environ.get("WL_ENVS_NO_CODEGEN"):
+def compiled_many(functions: list[ca.Function], flags: tuple[str, ...] = ("-O2",), workers: int | None = None):
+    """`compiled` for several functions, the missing libraries built in parallel (`workers` gcc
+    processes; default: one per core). Without a compiler every function is returned as it is.
+
+    `flags`: gcc's optimization flags, part of the cache key. ``-O2`` for small hot functions (the
+    MPC's); ``-O0`` for large generated derivatives, which ``-O1`` speeds up by only ~20 % for
+    4-5x the build time (the TO's kernels, `planners.to.assembly`)."""
+    libraries = _libraries(functions, tuple(flags), workers)
+    return [
+        function if library is None else ca.external(function.name(), str(library))
+        for function, library in zip(functions, libraries, strict=True)
+    ]
+
+
+def _library(function: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> Path | None:
+    return _libraries([function], flags, 1)[0]
+
+
+def codegen_enabled() -> bool:
+    """False with ``WL_ENVS_NO_CODEGEN`` set: functions are then evaluated in casadi's VM."""
+    return not os.environ.get("WL_ENVS_NO_CODEGEN")
+
+
+def library_path(name: str, serialized: str, flags: tuple[str, ...]) -> Path:
+    """Where the library of the function `name` of this serialized form, built with `flags`, is
+    cached (whether it is built or not)."""
+    digest = hashlib.sha256((ca.__version__ + " ".join(flags) + serialized).encode()).hexdigest()[:16]
+    return cache_dir() / f"{name}_{digest}.so"
+
+
+def _compiler() -> str | None:
+    """The C compiler, or None without one (or with ``WL_ENVS_NO_CODEGEN``)."""
+    if not codegen_enabled():
         return None
     compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
     if compiler is None:
-        warnings.warn("no C compiler found: the MPC's derivatives run in casadi's VM (~8x slower)", stacklevel=3)
-        return None
-    digest = hashlib.sha256((ca.__version__ + function.serialize()).encode()).hexdigest()[:16]
+        warnings.warn("no C compiler found: casadi's derivatives run in its VM (2-8x slower)", stacklevel=4)
+    return compiler
+
+
+def _libraries(functions: list[ca.Function], flags: tuple[str, ...], workers: int | None) -> list[Path | None]:
+    """The cached shared library of each function (built on first use: sources generated here,
+    compiled by `workers` parallel gcc processes), or Nones without a compiler; None for a
+    function whose build failed (with a warning)."""
+    compiler = _compiler()
+    if compiler is None:
+        return [None] * len(functions)
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
-    name = function.name()
-    library = folder / f"{name}_{digest}.so"
-    if not library.exists():
+    libraries = [library_path(f.name(), f.serialize(), flags) for f in functions]
+    missing = {lib: f for lib, f in zip(libraries, functions, strict=True) if not lib.exists()}
+    if missing:
         with tempfile.TemporaryDirectory(dir=folder) as work:
-            source = f"{name}_{digest}.c"
-            gen = ca.CodeGenerator(source, {"with_header": False})
-            gen.add(function)
-            gen.generate(work + os.sep)
-            target = Path(work) / library.name
-            result = subprocess.run(
-                [compiler, "-O2", "-shared", "-fPIC", str(Path(work) / source), "-o", str(target)],
-                capture_output=True,
-                text=True,
-            )
-            if result.returncode != 0:
-                warnings.warn(
-                    f"compiling {name} failed ({result.stderr.strip()[:200]}); using casadi's VM", stacklevel=3
+            jobs = []
+            for library, function in missing.items():
+                source = library.with_suffix(".c").name
+                gen = ca.CodeGenerator(source, {"with_header": False})
+                gen.add(function)
+                gen.generate(work + os.sep)
+                jobs.append((library, Path(work) / source))
+
+            def build(job):
+                library, source = job
+                target = source.with_suffix(".so")
+                result = subprocess.run(
+                    [compiler, *flags, "-shared", "-fPIC", str(source), "-o", str(target)],
+                    capture_output=True,
+                    text=True,
                 )
-                return None
-            os.replace(target, library)
-    return library
+                if result.returncode != 0:
+                    return library, result.stderr.strip()[:200]
+                os.replace(target, library)  # atomic: a concurrent process sees the library whole or not at all
+                return library, None
+
+            with ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:
+                failed = {lib: err for lib, err in pool.map(build, jobs) if err is not None}
+        for library, err in failed.items():
+            warnings.warn(f"compiling {missing[library].name()} failed ({err}); using casadi's VM", stacklevel=3)
+        libraries = [None if lib in failed else lib for lib in libraries]
+    return libraries

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controllers.codegen import NumpyCall, compiled, compiled_numpy
+from wl_envs.codegen import NumpyCall, compiled, compiled_numpy
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C compiler")
 
