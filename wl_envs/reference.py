@@ -252,15 +252,20 @@ _PLANNING_SOURCES += ("wl_envs/reference.py", "wl_envs/trajectory.py", "wl_envs/
 log = logging.getLogger("wl_envs.reference")
 
 
-def reference_cache_dir() -> Path:
-    """Where on-demand plans are kept: ``$WL_ENVS_CACHE/references``, else
-    ``$XDG_CACHE_HOME/wl_envs/references``, else ``~/.cache/wl_envs/references``. Each plan is one
-    `Trajectory` pair (``<key>.npz`` + ``.json``) named by `reference_key`; delete the folder to
-    re-plan everything."""
+def cache_root() -> Path:
+    """The project's cache folder: ``$WL_ENVS_CACHE``, else ``$XDG_CACHE_HOME/wl_envs``, else
+    ``~/.cache/wl_envs``."""
     root = os.environ.get(CACHE_ENV)
     if not root:
         root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wl_envs"
-    return Path(root) / "references"
+    return Path(root)
+
+
+def reference_cache_dir() -> Path:
+    """Where on-demand plans are kept: ``<cache_root>/references``. Each plan is one
+    `Trajectory` pair (``<key>.npz`` + ``.json``) named by `reference_key`; delete the folder to
+    re-plan everything."""
+    return cache_root() / "references"
 
 
 @functools.cache

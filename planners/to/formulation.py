@@ -224,6 +224,13 @@ class Poly(NamedTuple):
     f1: float
 
 
+def bounds_for_goal(lbw, ubw, goal_indices, goal_pos, goal_euler) -> tuple[np.ndarray, np.ndarray]:
+    """(lbw, ubw) with the goal pose's entries (`NlpFormulation.goal_indices`) fixed at it."""
+    lbw, ubw = np.array(lbw, float), np.array(ubw, float)
+    lbw[goal_indices] = ubw[goal_indices] = np.r_[goal_pos, goal_euler]
+    return lbw, ubw
+
+
 @dataclass
 class WheelStructure:
     """The phase layout of one wheel: per phase, contact or swing, and the cumulative fractions
@@ -471,9 +478,7 @@ class NlpFormulation:
     def bounds_for_goal(self, goal_pos, goal_euler) -> tuple[np.ndarray, np.ndarray]:
         """(lbw, ubw) of this NLP with the goal pose replaced: a member of the same family (a
         scenario that differs only in its goal) without rebuilding the expression graph."""
-        lbw, ubw = self.lbw.copy(), self.ubw.copy()
-        lbw[self.goal_indices] = ubw[self.goal_indices] = np.r_[goal_pos, goal_euler]
-        return lbw, ubw
+        return bounds_for_goal(self.lbw, self.ubw, self.goal_indices, goal_pos, goal_euler)
 
     def _fractions(self, d: float, contact: bool) -> list[float]:
         """Where the polynomials of a phase of initial duration d join, as fractions of it.

@@ -23,6 +23,7 @@ import numpy as np
 from planners.to.feasibility import failures, feasibility_report
 from planners.to.formulation import NlpFormulation, TOConfig
 from planners.to.initialization import guess_from_trajectory, heuristic_guess
+from planners.to.nlp_cache import load_or_build
 from wl_envs.errors import ConfigError, PlanningError
 from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.params import RobotParams, default_robot_params
@@ -106,7 +107,8 @@ def check_reachable(scenario: Scenario) -> None:
 ASSEMBLED = True
 """`plan` builds its NLPs with their derivatives assembled from their points
 (`planners.to.assembly`) instead of casadi's differentiation of one scalar graph in IPOPT's setup:
-the same NLP (rows, Jacobian and Hessian equal to rounding), set up in a fraction of the time."""
+the same NLP (rows, Jacobian and Hessian equal to rounding), set up in a fraction of the time,
+its kernels compiled and the built NLP kept on disk (`planners.to.nlp_cache`)."""
 
 _SOLVERS: dict[str, ca.Function] = {}
 _SOLVER_CACHE_SIZE = 4
@@ -146,6 +148,13 @@ def _options(config: TOConfig, verbose: bool = False) -> dict:
         "ipopt.acceptable_iter": 5,
         "ipopt.mu_strategy": "adaptive",
         "ipopt.linear_solver": "mumps",
+        # MUMPS without its column permutation (MC64) and with the workspace it estimates, not
+        # 10x that: on TrotForward IPOPT's own time (MUMPS's mostly) fell from 4.7 to 2.1 s for
+        # 28 iterations instead of 29; every registered scenario still solved and passed the
+        # check, Gap in 88 iterations instead of 194 and Stairs in 90 instead of 199
+        # (`benchmarks/to_profile.py` times the variants)
+        "ipopt.mumps_permuting_scaling": 0,
+        "ipopt.mumps_mem_percent": 100,
     }
 
 
@@ -191,9 +200,10 @@ def plan(
     mass = config.mass if config.mass is not None else robot.total_mass
     guess, schedule = _guess(scenario, robot, mass, initial_guess)
     t0 = time.perf_counter()
-    nlp = NlpFormulation(scenario, robot, schedule, guess, config, model=model, record_kernels=ASSEMBLED)
-    if nlp.recorded:  # (a config without kernel rows and costs is solved as it is)
-        nlp.assembled().functions()
+    if ASSEMBLED:  # from the disk cache of built NLPs, else built (and stored)
+        nlp = load_or_build(scenario, robot, schedule, guess, config, model)
+    else:
+        nlp = NlpFormulation(scenario, robot, schedule, guess, config, model=model)
     build_s = time.perf_counter() - t0
     w0 = _initial_point(nlp, initial_guess)
     options = _options(config, verbose)
@@ -403,8 +413,8 @@ def _solve_stats(nlp: NlpFormulation, sol: dict, st: dict, solve_s: float, build
         # where IPOPT's time went: evaluating casadi's functions, and the rest (IPOPT + MUMPS)
         "function_time_s": float(sum(v for k, v in st.items() if k.startswith("t_wall_nlp_"))),
         "hessian_time_s": float(st.get("t_wall_nlp_hess_l", 0.0)),
-        "n_variables": int(nlp.w.numel()),
-        "n_constraints": int(nlp.g.numel()),
+        "n_variables": int(nlp.lbw.size),
+        "n_constraints": int(nlp.lbg.size),
     }
 
 
