@@ -274,6 +274,43 @@ class NlpFormulation:
         symbols: type = ca.SX,
         record_kernels: bool = False,
     ):
+        self._setup(scenario, robot, schedule, config, model, symbols)
+        self._build_variables(guess)
+        if record_kernels and symbols is not ca.SX:
+            raise ConfigError("record_kernels needs SX symbols")
+        self.kernels.recording = record_kernels  # the batched kernel calls (`planners.to.assembly`)
+        for name in config.constraints:
+            CONSTRAINTS[name](self)
+        for name, weight in config.costs.items():
+            if weight:
+                self._cost = self._cost + weight * COSTS[name](self)
+        self.kernels.recording = False
+        self._set_lift_starts()
+        self.w = self.layout.symbol
+        self.g = ca.vertcat(*(r[0] for r in self._rows)) if self._rows else symbols(0, 1)
+        self.lbg = np.concatenate([r[1] for r in self._rows]) if self._rows else np.zeros(0)
+        self.ubg = np.concatenate([r[2] for r in self._rows]) if self._rows else np.zeros(0)
+        self.g_families = [r[3] for r in self._rows for _ in range(r[0].numel())]
+        self.f = self._cost
+        self.w0, self.lbw, self.ubw = (self.layout.vector(a) for a in ("x0", "lb", "ub"))
+        self.row_kernels = list(self.kernels.items())  # those of the rows and the cost (not the sampler's)
+        self.evaluate = self._sampler()
+
+    @classmethod
+    def initial_point(cls, scenario, robot, schedule, guess, config: TOConfig, model=None) -> tuple[np.ndarray, ...]:
+        """(w0, lbw, ubw) of the NLP these arguments build, without building its rows and costs
+        (a few milliseconds): the start, goal and guess enter the NLP only there
+        (`planners.to.nlp_cache` keeps the rest per structure). Not for lifted base states, whose
+        starts follow from the rows."""
+        if config.lift_base_states:
+            raise ConfigError("initial_point: lifted base states take their starts from the rows; build the NLP")
+        self = cls.__new__(cls)
+        self._setup(scenario, robot, schedule, config, model, ca.SX)
+        self._build_variables(guess)
+        return tuple(self.layout.vector(a) for a in ("x0", "lb", "ub"))
+
+    def _setup(self, scenario, robot, schedule, config: TOConfig, model, symbols) -> None:
+        """The NLP's parameters (robot, model, scales) and empty containers, before its variables."""
         unknown = set(config.constraints) - set(ALL_CONSTRAINTS)
         if unknown:
             raise ValueError(f"unknown constraint(s) {sorted(unknown)}; valid: {list(ALL_CONSTRAINTS)}")
@@ -309,26 +346,6 @@ class NlpFormulation:
         self._graph_hash: str | None = None
         self._assembled = None
         self._cost = 0
-        self._build_variables(guess)
-        if record_kernels and symbols is not ca.SX:
-            raise ConfigError("record_kernels needs SX symbols")
-        self.kernels.recording = record_kernels  # the batched kernel calls (`planners.to.assembly`)
-        for name in config.constraints:
-            CONSTRAINTS[name](self)
-        for name, weight in config.costs.items():
-            if weight:
-                self._cost = self._cost + weight * COSTS[name](self)
-        self.kernels.recording = False
-        self._set_lift_starts()
-        self.w = self.layout.symbol
-        self.g = ca.vertcat(*(r[0] for r in self._rows)) if self._rows else symbols(0, 1)
-        self.lbg = np.concatenate([r[1] for r in self._rows]) if self._rows else np.zeros(0)
-        self.ubg = np.concatenate([r[2] for r in self._rows]) if self._rows else np.zeros(0)
-        self.g_families = [r[3] for r in self._rows for _ in range(r[0].numel())]
-        self.f = self._cost
-        self.w0, self.lbw, self.ubw = (self.layout.vector(a) for a in ("x0", "lb", "ub"))
-        self.row_kernels = list(self.kernels.items())  # those of the rows and the cost (not the sampler's)
-        self.evaluate = self._sampler()
 
     # -- variables -----------------------------------------------------------------------------
     def _build_variables(self, guess) -> None:

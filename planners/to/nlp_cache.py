@@ -4,19 +4,23 @@ Building an NLP is most of a cold `wl-plan`: the Python expression graph (3-4 s 
 and its assembly (`planners.to.assembly`: 3-4 s). Everything IPOPT and `plan` need afterwards is
 numbers and casadi Functions: the bounds, the start, the layout, the sampler
 (`NlpFormulation.evaluate`), the assembly's constant maps and its small graphs. `load_or_build`
-stores them (one pickle per NLP, written atomically) and, in a later process, loads them as a
-`CachedNlp` in a fraction of a second.
+stores them (one pickle per structure, written atomically) and, in a later process, loads them as
+a `CachedNlp` in about a second.
 
-The key (`nlp_key`) hashes everything the NLP is built from: the scenario (terrain included), the
-robot, the TO configuration, the control model, the initial guess (its arrays and schedule),
+The key (`nlp_key`) hashes everything the NLP's structure is built from: the scenario without its
+goal (terrain included), the robot, the TO configuration, the control model, the contact schedule,
 `wl_envs.reference.planner_code_version` (so editing the planner invalidates every entry) and
-casadi's version. The folder is ``<cache>/nlp`` beside the on-demand references
-(`wl_envs.reference.cache_root`); ``WL_ENVS_NLP_CACHE=0`` turns the cache off. Entries are ~10-30
-MB; the oldest beyond `MAX_ENTRIES` are deleted.
+casadi's version. The goal and the initial guess's values enter the NLP only through its start
+point and bounds, recomputed for each plan (`NlpFormulation.initial_point`, milliseconds), so one
+entry serves every goal of a structure (a warm-start family, `baselines.warmstart.families`).
+
+The folder is ``<cache>/nlp`` beside the on-demand references (`wl_envs.reference.cache_root`);
+``WL_ENVS_NLP_CACHE=0`` turns the cache off. Entries are 20-60 MB; the least recently used beyond
+`MAX_ENTRIES` are deleted.
 
 A `CachedNlp` answers what `plan` and the feasibility check ask of an NLP; anything else
-(`NlpFormulation.row_times` for a re-plan, `bounds_for_goal`, the expression graph) builds the
-full `NlpFormulation` on first use, from the same inputs, and is answered by it.
+(`NlpFormulation.row_times` for a re-plan, the expression graph) builds the full `NlpFormulation`
+on first use, from the same inputs, and is answered by it.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ from wl_envs.reference import cache_root, planner_code_version
 log = logging.getLogger("planners.to")
 
 CACHE_ENV = "WL_ENVS_NLP_CACHE"
-MAX_ENTRIES = 64
+MAX_ENTRIES = 32
 FORMAT = 1
 
 
@@ -67,18 +71,23 @@ def _digest_guess(guess) -> str:
 
 
 def nlp_key(scenario, robot, schedule, guess, config: TOConfig, model) -> str:
-    """The content address of the NLP built from these inputs (see the module docstring)."""
+    """The content address of the NLP's structure built from these inputs (see the module
+    docstring): the goal and the guess's values enter only the start point and the bounds
+    (`NlpFormulation.initial_point`), so they are not part of it -- except with lifted base
+    states, whose starts follow from the rows."""
+    exact = config.lift_base_states
+    skip = {"description", "nominal_speed"} | (set() if exact else {"goal_xy", "goal_yaw"})
     content = {
         "scenario": {
             f.name: (scenario.terrain.describe() if f.name == "terrain" else getattr(scenario, f.name))
             for f in dataclasses.fields(scenario)
-            if f.name not in ("description", "nominal_speed")
+            if f.name not in skip
         },
         "robot": dataclasses.asdict(robot),
         "config": {"class": type(config).__name__, **dataclasses.asdict(config)},
         "model": repr(model),
         "schedule": repr(schedule),
-        "guess": _digest_guess(guess),
+        "guess": _digest_guess(guess) if exact else None,
         "code": planner_code_version(),
         "casadi": ca.__version__,
         "format": FORMAT,
@@ -115,6 +124,8 @@ class CachedNlp:
         self.terrain = self.scenario.terrain
         for name in (*_ARRAYS, *_VALUES):
             setattr(self, name, state[name])
+        if not self.config.lift_base_states:  # this goal's and guess's (the entry's may be another member's)
+            self.w0, self.lbw, self.ubw = NlpFormulation.initial_point(*inputs)
         self.layout = _Layout(state["layout"])
         self.evaluate = state["evaluate"]
         self._assembled = assembled

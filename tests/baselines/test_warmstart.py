@@ -90,3 +90,19 @@ def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
     train = data.part("train")
     near = nearest(train, train.params[1])
     assert all(np.array_equal(a, b) for a, b in zip(near, (train.w[1], train.lam_g[1], train.lam_x[1]), strict=True))
+
+
+@pytest.mark.parametrize("name", ["drive", "trot"])
+def test_the_shipped_checkpoints_fit_todays_nlp(name):
+    """A shipped checkpoint predicts a decision vector and multipliers of its family's NLP as it
+    is built today (a change to the TO's rows or variables makes the checkpoints stale: retrain
+    them, `wl-warmstart generate` then `train`), and IPOPT accepts them."""
+    from baselines.warmstart.model import shipped_checkpoint
+
+    model = WarmStartModel.load(shipped_checkpoint(name))
+    fam = FAMILIES[name]
+    scenario = SCENARIOS[fam.base]
+    w, lam_g, lam_x = model.predict_warm_start(fam.params_of(scenario))
+    result = plan(scenario, initial_guess=w, multipliers=(lam_g, lam_x), check=False)
+    assert (w.size, lam_g.size, lam_x.size) == (result.nlp.lbw.size, result.nlp.lbg.size, result.nlp.lbw.size)
+    assert model.meta["n_constraints"] == result.nlp.lbg.size

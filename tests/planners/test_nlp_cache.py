@@ -40,18 +40,35 @@ def test_a_cached_nlp_solves_to_the_same_plan(cache):
     assert second.stats["nlp_build_s"] < first.stats["nlp_build_s"]
 
 
-def test_the_key_follows_the_inputs_and_the_cache_can_be_off(cache, monkeypatch):
-    """Another goal or config is another entry; a damaged entry is rebuilt and replaced, not an
-    error; with ``WL_ENVS_NLP_CACHE=0`` nothing is stored."""
-    config = TOConfig(max_iter=200)
-    plan(SCENARIO, config=config)
-    plan(make_scenario("Drive", duration=1.0, goal_xy=(0.7, 0.0)), config=config)
+def test_one_entry_serves_every_goal_of_a_structure(cache, monkeypatch):
+    """A trot to another goal (and yaw) loads the entry of the first (the goal and the guess enter
+    the NLP only through its start point and bounds, `NlpFormulation.initial_point`) and solves
+    to the plan a fresh build gives, bit for bit: same rows, bounds, start and graph."""
+    plan(make_scenario("TrotForward", duration=1.2, goal_xy=(0.3, 0.0)), check=False)
+    other = make_scenario("TrotForward", duration=1.2, goal_xy=(0.35, 0.05), goal_yaw=0.1)
+    cached = plan(other, check=False)
+    assert isinstance(cached.nlp, nlp_cache.CachedNlp) and len(list(cache.glob("*.pkl"))) == 1
+    monkeypatch.setenv("WL_ENVS_NLP_CACHE", "0")
+    fresh = plan(other, check=False)
+    assert isinstance(fresh.nlp, NlpFormulation)
+    assert fresh.nlp.graph_hash == cached.nlp.graph_hash
+    for name in ("w0", "lbw", "ubw", "lbg", "ubg"):
+        np.testing.assert_array_equal(getattr(cached.nlp, name), getattr(fresh.nlp, name))
+    assert cached.stats["iterations"] == fresh.stats["iterations"]
+    np.testing.assert_array_equal(cached.w, fresh.w)
+
+
+def test_the_key_follows_the_structure_and_the_cache_can_be_off(cache, monkeypatch):
+    """Another config is another entry; a damaged entry is rebuilt and replaced, not an error;
+    with ``WL_ENVS_NLP_CACHE=0`` nothing is stored."""
+    plan(SCENARIO, config=TOConfig(max_iter=200))
+    plan(SCENARIO, config=TOConfig(max_iter=201))
     assert len(list(cache.glob("*.pkl"))) == 2
     for entry in cache.glob("*.pkl"):
         entry.write_bytes(b"not a pickle")
-    rebuilt = plan(SCENARIO, config=config)
+    rebuilt = plan(SCENARIO, config=TOConfig(max_iter=200))
     assert isinstance(rebuilt.nlp, NlpFormulation) and rebuilt.stats["success"]
-    assert isinstance(plan(SCENARIO, config=config).nlp, nlp_cache.CachedNlp)
+    assert isinstance(plan(SCENARIO, config=TOConfig(max_iter=200)).nlp, nlp_cache.CachedNlp)
     monkeypatch.setenv("WL_ENVS_NLP_CACHE", "0")
     assert isinstance(plan(SCENARIO, config=TOConfig(max_iter=199)).nlp, NlpFormulation)
     assert len(list(cache.glob("*.pkl"))) == 2

@@ -1,0 +1,135 @@
+"""Cold-process wall time of ``wl-plan`` on every registered scenario, against TOWR's.
+
+Each scenario is planned by a new ``python -m planners.cli <name>`` process (one core:
+``OMP_NUM_THREADS=1``), its wall time measured from outside, three ways:
+
+- ``first``: a new, empty cache folder (``$WL_ENVS_CACHE``): the kernels' local derivatives
+  compiled (`wl_envs.codegen`), the NLP built and stored (`planners.to.nlp_cache`): a user's
+  first call;
+- ``cached``: again, with that cache: the NLP loaded, the compiled libraries loaded (the
+  issue's "cold process, disk cache warm");
+- ``uncached``: no NLP cache and no compiled code (``WL_ENVS_NLP_CACHE=0 WL_ENVS_NO_CODEGEN=1``):
+  the NLP built in the process and its derivatives evaluated in casadi's VM, as before the
+  cache (the baseline of the ratio).
+
+The process's own figures (build, IPOPT setup, solve, iterations) come from the plan it saves.
+TOWR (the thesis's C++ TO) solved comparable motions on this machine in 0.6-1.7 s.
+
+Writes ``results/wl_plan_timing.{json,md}``. Run: ``python benchmarks/wl_plan_timing.py
+[--scenarios A,B]`` (about 10 minutes for all).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from wl_envs.files import atomic_write
+from wl_envs.scenarios import SCENARIOS
+
+TOWR_S = (0.6, 1.7)
+MODES = ("first", "cached", "uncached")
+
+
+def _run(name: str, cache: Path, out: Path, mode: str) -> dict:
+    env = dict(os.environ, OMP_NUM_THREADS="1", WL_ENVS_CACHE=str(cache))
+    env.pop("WL_ENVS_NO_CODEGEN", None)
+    env.pop("WL_ENVS_NLP_CACHE", None)
+    if mode == "uncached":
+        env.update(WL_ENVS_NLP_CACHE="0", WL_ENVS_NO_CODEGEN="1")
+    target = out / f"{name}_{mode}.npz"
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-W", "ignore", "-m", "planners.cli", name, "--out", str(target)],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    wall = time.perf_counter() - t0
+    row = {"scenario": name, "mode": mode, "wall_s": round(wall, 2), "ok": proc.returncode == 0}
+    meta_path = target.with_suffix(".json")
+    if proc.returncode == 0 and meta_path.exists():
+        st = json.loads(meta_path.read_text())["solver"]
+        row.update(
+            status=st["status"],
+            iterations=st["iterations"],
+            build_s=round(st["nlp_build_s"], 2),
+            setup_s=round(st["solver_setup_s"], 2),
+            solve_s=round(st["solve_time_s"], 2),
+            function_s=round(st["function_time_s"], 2),
+            check_s=round(st.get("check_time_s", float("nan")), 2),
+        )
+    else:
+        row["error"] = (proc.stdout + proc.stderr).strip().splitlines()[-1:]
+    return row
+
+
+def _table(rows: list[dict]) -> str:
+    by = {(r["scenario"], r["mode"]): r for r in rows}
+    names = list(dict.fromkeys(r["scenario"] for r in rows))
+    lines = [
+        "# Cold-process `wl-plan` wall time (`benchmarks/wl_plan_timing.py`)",
+        "",
+        "One new process per plan, one core; wall time from outside the process [s]. `first`: empty cache "
+        "(kernels compiled, NLP built and stored); `cached`: the same cache, warm; `uncached`: no NLP cache, "
+        f"no compiled code (the NLP built in the process, casadi's VM). TOWR: {TOWR_S[0]}-{TOWR_S[1]} s.",
+        "",
+        "| scenario | first [s] | cached [s] | uncached [s] | uncached / cached | cached: build / setup / solve [s] "
+        "| iterations | status |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name in names:
+        f, c, u = (by.get((name, m), {}) for m in MODES)
+        ratio = f"{u['wall_s'] / c['wall_s']:.1f}x" if c.get("ok") and u.get("ok") else ""
+        parts = f"{c.get('build_s', '')} / {c.get('setup_s', '')} / {c.get('solve_s', '')}" if c.get("ok") else ""
+        lines.append(
+            f"| {name} | {f.get('wall_s', '')}{'' if f.get('ok') else ' (failed)'} | "
+            f"{c.get('wall_s', '')}{'' if c.get('ok') else ' (failed)'} | {u.get('wall_s', '')}"
+            f"{'' if u.get('ok') else ' (failed)'} | {ratio} | {parts} | {c.get('iterations', '')} | "
+            f"{c.get('status', c.get('error', ''))} |"
+        )
+    cached = [by[(n, "cached")]["wall_s"] for n in names if by.get((n, "cached"), {}).get("ok")]
+    if cached:
+        within = sum(t <= TOWR_S[1] for t in cached)
+        lines += [
+            "",
+            f"Cached: median {statistics.median(cached):.2f} s, {within} of {len(cached)} scenarios within TOWR's "
+            f"{TOWR_S[1]} s.",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated names (default: all)")
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default results/)")
+    args = parser.parse_args(argv)
+    names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
+    unknown = [n for n in names if n not in SCENARIOS]
+    if unknown:
+        parser.error(f"unknown scenario(s) {unknown}; valid: {', '.join(SCENARIOS)}")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            cache = Path(tmp) / f"cache_{name}"
+            for mode in MODES:
+                row = _run(name, cache, Path(tmp), mode)
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    result = {"towr_s": TOWR_S, "rows": rows}
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write(args.out / "wl_plan_timing.json", json.dumps(result, indent=1) + "\n")
+    atomic_write(args.out / "wl_plan_timing.md", _table(rows))
+    print(_table(rows))
+    return result
+
+
+if __name__ == "__main__":
+    main()
