@@ -15,8 +15,8 @@ point and bounds, recomputed for each plan (`NlpFormulation.initial_point`, mill
 entry serves every goal of a structure (a warm-start family, `baselines.warmstart.families`).
 
 The folder is ``<cache>/nlp`` beside the on-demand references (`wl_envs.reference.cache_root`);
-``WL_ENVS_NLP_CACHE=0`` turns the cache off. Entries are 20-60 MB; the least recently used beyond
-`MAX_ENTRIES` are deleted.
+``WL_ENVS_NLP_CACHE=0`` turns the cache off. Entries are 25-520 MB; the least recently used beyond
+`MAX_BYTES` in all are deleted.
 
 A `CachedNlp` answers what `plan` and the feasibility check ask of an NLP; anything else
 (`NlpFormulation.row_times` for a re-plan, the expression graph) builds the full `NlpFormulation`
@@ -46,7 +46,9 @@ from wl_envs.reference import cache_root, planner_code_version
 log = logging.getLogger("planners.to")
 
 CACHE_ENV = "WL_ENVS_NLP_CACHE"
-MAX_ENTRIES = 32
+MAX_BYTES = 2 * 1024**3
+"""The cache's size budget [bytes]. Entries measured: 25-30 MB for Drive, 60 MB for TrotForward,
+520 MB for Rough (its heightfield's smoothed height function is in every kernel's graph)."""
 FORMAT = 1
 
 
@@ -164,9 +166,13 @@ def _state(nlp: NlpFormulation) -> dict:
 
 
 def _prune(folder: Path) -> None:
-    entries = sorted(folder.glob("*.pkl"), key=lambda p: p.stat().st_mtime)
-    for old in entries[:-MAX_ENTRIES]:
-        old.unlink(missing_ok=True)
+    """Delete the least recently used entries beyond `MAX_BYTES` in all (the newest is kept)."""
+    entries = sorted(folder.glob("*.pkl"), key=lambda p: p.stat().st_mtime, reverse=True)
+    total = 0
+    for k, entry in enumerate(entries):
+        total += entry.stat().st_size
+        if k and total > MAX_BYTES:
+            entry.unlink(missing_ok=True)
 
 
 def load_or_build(scenario, robot, schedule, guess, config: TOConfig, model, compiled: bool = True):
