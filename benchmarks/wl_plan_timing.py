@@ -7,16 +7,18 @@ Each scenario is planned by a new ``python -m planners.cli <name>`` process (one
   compiled (`wl_envs.codegen`), the NLP built and stored (`planners.to.nlp_cache`): a user's
   first call;
 - ``cached``: again, with that cache: the NLP loaded, the compiled libraries loaded (the
-  issue's "cold process, disk cache warm");
-- ``uncached``: no NLP cache and no compiled code (``WL_ENVS_NLP_CACHE=0 WL_ENVS_NO_CODEGEN=1``):
-  the NLP built in the process and its derivatives evaluated in casadi's VM, as before the
-  cache (the baseline of the ratio).
+  issue's "cold process, disk cache warm"); started from the learned warm start where a shipped
+  checkpoint covers the scenario (Drive, TrotForward);
+- ``cached_heuristic``: the same, from the heuristic start (``--no-learned-start``);
+- ``uncached``: no NLP cache, no compiled code and no learned start (``WL_ENVS_NLP_CACHE=0
+  WL_ENVS_NO_CODEGEN=1 --no-learned-start``): the NLP built in the process and its derivatives
+  evaluated in casadi's VM, as before the cache (the baseline of the ratio).
 
 The process's own figures (build, IPOPT setup, solve, iterations) come from the plan it saves.
 TOWR (the thesis's C++ TO) solved comparable motions on this machine in 0.6-1.7 s.
 
 Writes ``results/wl_plan_timing.{json,md}``. Run: ``python benchmarks/wl_plan_timing.py
-[--scenarios A,B]`` (about 10 minutes for all).
+[--scenarios A,B]`` (about 15 minutes for all).
 """
 
 from __future__ import annotations
@@ -35,19 +37,23 @@ from wl_envs.files import atomic_write
 from wl_envs.scenarios import SCENARIOS
 
 TOWR_S = (0.6, 1.7)
-MODES = ("first", "cached", "uncached")
+MODES = ("first", "cached", "cached_heuristic", "uncached")
 
 
 def _run(name: str, cache: Path, out: Path, mode: str) -> dict:
     env = dict(os.environ, OMP_NUM_THREADS="1", WL_ENVS_CACHE=str(cache))
     env.pop("WL_ENVS_NO_CODEGEN", None)
     env.pop("WL_ENVS_NLP_CACHE", None)
+    extra = []
     if mode == "uncached":
         env.update(WL_ENVS_NLP_CACHE="0", WL_ENVS_NO_CODEGEN="1")
+        extra = ["--no-learned-start"]
+    elif mode == "cached_heuristic":
+        extra = ["--no-learned-start"]
     target = out / f"{name}_{mode}.npz"
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-W", "ignore", "-m", "planners.cli", name, "--out", str(target)],
+        [sys.executable, "-W", "ignore", "-m", "planners.cli", name, "--out", str(target), *extra],
         env=env,
         capture_output=True,
         text=True,
@@ -60,6 +66,7 @@ def _run(name: str, cache: Path, out: Path, mode: str) -> dict:
         row.update(
             status=st["status"],
             iterations=st["iterations"],
+            initial_guess=json.loads(meta_path.read_text()).get("initial_guess", ""),
             build_s=round(st["nlp_build_s"], 2),
             setup_s=round(st["solver_setup_s"], 2),
             solve_s=round(st["solve_time_s"], 2),
@@ -78,22 +85,30 @@ def _table(rows: list[dict]) -> str:
         "# Cold-process `wl-plan` wall time (`benchmarks/wl_plan_timing.py`)",
         "",
         "One new process per plan, one core; wall time from outside the process [s]. `first`: empty cache "
-        "(kernels compiled, NLP built and stored); `cached`: the same cache, warm; `uncached`: no NLP cache, "
-        f"no compiled code (the NLP built in the process, casadi's VM). TOWR: {TOWR_S[0]}-{TOWR_S[1]} s.",
+        "(kernels compiled, NLP built and stored); `cached`: the same cache, warm, from the learned warm start where "
+        "a shipped checkpoint covers the scenario; `cached, heuristic start`: the same from the heuristic; "
+        "`uncached`: no NLP cache, no compiled code, no learned start (the NLP built in the process, casadi's VM). "
+        f"TOWR: {TOWR_S[0]}-{TOWR_S[1]} s.",
         "",
-        "| scenario | first [s] | cached [s] | uncached [s] | uncached / cached | cached: build / setup / solve [s] "
-        "| iterations | status |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scenario | first [s] | cached [s] | cached, heuristic start [s] | uncached [s] | uncached / cached "
+        "| cached: start, build / setup / solve [s] | iterations (heuristic) | status |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
+
+    def wall(row: dict) -> str:
+        return f"{row.get('wall_s', '')}{'' if row.get('ok') else ' (failed)'}"
+
     for name in names:
-        f, c, u = (by.get((name, m), {}) for m in MODES)
+        f, c, h, u = (by.get((name, m), {}) for m in MODES)
         ratio = f"{u['wall_s'] / c['wall_s']:.1f}x" if c.get("ok") and u.get("ok") else ""
-        parts = f"{c.get('build_s', '')} / {c.get('setup_s', '')} / {c.get('solve_s', '')}" if c.get("ok") else ""
+        parts = (
+            f"{c.get('initial_guess', '')}, {c.get('build_s', '')} / {c.get('setup_s', '')} / {c.get('solve_s', '')}"
+            if c.get("ok")
+            else ""
+        )
         lines.append(
-            f"| {name} | {f.get('wall_s', '')}{'' if f.get('ok') else ' (failed)'} | "
-            f"{c.get('wall_s', '')}{'' if c.get('ok') else ' (failed)'} | {u.get('wall_s', '')}"
-            f"{'' if u.get('ok') else ' (failed)'} | {ratio} | {parts} | {c.get('iterations', '')} | "
-            f"{c.get('status', c.get('error', ''))} |"
+            f"| {name} | {wall(f)} | {wall(c)} | {wall(h)} | {wall(u)} | {ratio} | {parts} | "
+            f"{c.get('iterations', '')} ({h.get('iterations', '')}) | {c.get('status', c.get('error', ''))} |"
         )
     cached = [by[(n, "cached")]["wall_s"] for n in names if by.get((n, "cached"), {}).get("ok")]
     if cached:

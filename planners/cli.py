@@ -58,6 +58,7 @@ def _solve_one(
     plot: bool,
     verbose: bool,
     initial_guess: Path | None = None,
+    learned: bool = True,
 ) -> bool:
     """Plan `scenario` and save it at `out` (None: in the on-demand cache, under its key)."""
     name = scenario.name
@@ -66,7 +67,7 @@ def _solve_one(
         out.parent.mkdir(parents=True, exist_ok=True)
     try:
         if initial_guess is None:  # the heuristic, else the nearest shipped reference
-            result = plan_with_fallback(scenario, config=config, verbose=verbose)
+            result = plan_with_fallback(scenario, config=config, verbose=verbose, learned=learned)
         else:
             result = plan(scenario, config=config, verbose=verbose, initial_guess=Trajectory.load(initial_guess))
     except PlanningError as e:
@@ -80,7 +81,8 @@ def _solve_one(
     for dt in (0.01, 0.04):
         reports.setdefault(f"dt_{dt}", feasibility_report(result, dt))
     fine, coarse = reports[f"dt_{check_dt}"], reports["dt_0.04"]
-    # where IPOPT started: the gait's heuristic, the nearest shipped reference, or the trajectory given (its file)
+    # where IPOPT started: the learned start, the gait's heuristic, the nearest shipped reference, or the
+    # trajectory given (its file)
     if initial_guess is not None:
         result.trajectory.meta["initial_guess"] = Path(initial_guess).name
     path = result.trajectory.save(out)
@@ -146,8 +148,14 @@ def main(argv: list[str] | None = None) -> int:
         "--initial-guess",
         type=Path,
         default=None,
-        help="start IPOPT from this Trajectory (.npz, of the same gait; one SCENARIO only); default: the heuristic, "
-        "and where it fails the scenario's shipped plans (planners.to.solver.plan_with_fallback)",
+        help="start IPOPT from this Trajectory (.npz, of the same gait; one SCENARIO only); default: the learned "
+        "warm start where a shipped checkpoint's family holds the scenario, else the heuristic, and where it fails "
+        "the scenario's shipped plans (planners.to.solver.plan_with_fallback)",
+    )
+    parser.add_argument(
+        "--no-learned-start",
+        action="store_true",
+        help="do not start from the learned warm start (baselines/warmstart/checkpoints): the heuristic first",
     )
     parser.add_argument("--verbose", action="store_true", help="print IPOPT's iterations")
     args = parser.parse_args(argv)
@@ -184,13 +192,15 @@ def main(argv: list[str] | None = None) -> int:
         config = dataclasses.replace(config, check_dt=args.check_dt)
     try:
         if args.all:
+            learned = not args.no_learned_start
             results = [
-                _solve_one(scenario, args.out_dir / name, config, args.plot, args.verbose)
+                _solve_one(scenario, args.out_dir / name, config, args.plot, args.verbose, learned=learned)
                 for name, scenario in SCENARIOS.items()
             ]
             print(f"{sum(results)}/{len(results)} scenarios solved")
             return 0 if all(results) else 1
-        ok = _solve_one(args.scenario, args.out, config, args.plot, args.verbose, args.initial_guess)
+        ok = _solve_one(args.scenario, args.out, config, args.plot, args.verbose, args.initial_guess,
+                        learned=not args.no_learned_start)  # fmt: skip
         return 0 if ok else 1
     except WlEnvsError as e:
         print(f"wl-plan: {e}", file=sys.stderr)

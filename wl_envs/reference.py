@@ -349,9 +349,11 @@ def resolve_reference(
             ``"kinematic"`` builds the provisional kinematic reference; ``"to"`` and ``"relaxed"``
             give the shipped plan of a registered, unmodified scenario for the default robot,
             else the plan cached in `reference_cache_dir` under its `reference_key`, else plan it
-            now (`planners.to.solver.plan_with_fallback`: from the gait's heuristic, else from the
-            nearest shipped reference; a log line on ``wl_envs.reference`` says so and how long it
-            took, tens of seconds, most of it building the NLP) and cache it.
+            now (`planners.to.solver.plan_with_fallback`: from the learned warm start where a
+            shipped checkpoint's family holds the scenario, else from the gait's heuristic, else
+            from the nearest shipped reference; a log line on ``wl_envs.reference`` says so and how
+            long it took: seconds with the NLP's structure cached on disk, `planners.to.nlp_cache`,
+            tens of seconds on a first call) and cache it.
         mass_factor: plan for this factor times the robot's mass (0.5: the half-mass plans).
         cache_dir: the cache folder (default `reference_cache_dir()`).
 

@@ -1,8 +1,8 @@
 """`wl-warmstart generate | train | eval`: the learned TO warm-start, end to end.
 
 wl-warmstart generate --family trot --n 200 --data runs/warmstart     # TO solves, resumable
-wl-warmstart train --family trot --data runs/warmstart --out trot.pt  # MLP, prints losses
-wl-warmstart eval --family trot --data runs/warmstart --checkpoint trot.pt --out results
+wl-warmstart train --family trot --data runs/warmstart --out trot.npz  # MLP, prints losses
+wl-warmstart eval --family trot --data runs/warmstart --checkpoint trot.npz --out results
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from baselines.executor import BACKENDS
 from baselines.warmstart.families import FAMILIES
+from baselines.warmstart.inference import SUFFIX
 from wl_envs.errors import WlEnvsError
 from wl_envs.files import check_writable
 
@@ -102,7 +103,7 @@ def _validate(args, parser: argparse.ArgumentParser) -> None:
             f"run `wl-warmstart generate --data {args.data}` first"
         )
     if args.command == "train":
-        single = len(args.family) == 1 and args.out is not None and args.out.suffix == ".pt"
+        single = len(args.family) == 1 and args.out is not None and args.out.suffix == SUFFIX
         if args.out is not None:
             problem = check_writable(args.out, folder=not single)
             if problem:
@@ -141,7 +142,7 @@ def _checkpoint_path(base: Path | None, name: str, single: bool) -> Path:
 
     if base is None:
         return shipped_checkpoint(name)
-    return base if (single and base.suffix == ".pt") else base / f"{name}.pt"
+    return base if (single and base.suffix == SUFFIX) else base / f"{name}{SUFFIX}"
 
 
 def _train(args) -> int:

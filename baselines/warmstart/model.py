@@ -38,6 +38,7 @@ ranges (out of distribution): callers fall back to the heuristic initialization,
 from __future__ import annotations
 
 import itertools
+import json
 import time
 from pathlib import Path
 
@@ -46,9 +47,10 @@ import torch
 from torch import nn
 
 from baselines.warmstart.dataset import Dataset
-from baselines.warmstart.families import family
+from baselines.warmstart.inference import K_MULTIPLIERS, LearnedStart, read_checkpoint, shipped_checkpoint
+from wl_envs.files import atomic_savez
 
-K_MULTIPLIERS = 3  # training samples whose multipliers are interpolated
+__all__ = ["K_MULTIPLIERS", "WarmStartModel", "shipped_checkpoint"]
 
 
 class _Mlp(nn.Module):
@@ -65,14 +67,13 @@ class _Mlp(nn.Module):
         return self.net(x)
 
 
-class WarmStartModel:
-    """PCA + MLP (see the module docstring). Build with `fit`, or `load` a checkpoint."""
+class WarmStartModel(LearnedStart):
+    """PCA + MLP (see the module docstring). Build with `fit`, or `load` a checkpoint. Its
+    predictions are `LearnedStart`'s, the network evaluated by torch."""
 
     def __init__(self, family_name: str, stats: dict, net: _Mlp, meta: dict):
-        self.family = family(family_name)
-        self.stats = stats  # p_mean, p_std, w_mean, w_std, basis (k, nw), c_std (k,)
+        super().__init__(family_name, stats, meta, layers=[])
         self.net = net
-        self.meta = meta
 
     # -- training ------------------------------------------------------------------------------
     @classmethod
@@ -141,46 +142,9 @@ class WarmStartModel:
         return model, history
 
     # -- use ------------------------------------------------------------------------------------
-    def _decode(self, coeff: np.ndarray) -> np.ndarray:
-        s = self.stats
-        z = coeff * s["c_std"]
-        return (z @ s["basis"] if len(s["basis"]) else z) * s["w_std"] + s["w_mean"]
-
-    def predict_batch(self, params: np.ndarray) -> np.ndarray:
-        s = self.stats
-        x = torch.tensor((np.atleast_2d(params) - s["p_mean"]) / s["p_std"], dtype=torch.float32)
+    def _coefficients(self, x: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            coeff = self.net(x).numpy().astype(float)
-        return self._decode(coeff)
-
-    def predict(self, params: np.ndarray, margin: float = 0.1) -> np.ndarray | None:
-        """The decision vector for `params`, or None when they lie outside the family's ranges
-        (widened by `margin` of their span) or the output is not finite."""
-        params = np.asarray(params, float)
-        if params.shape != (len(self.family.ranges),) or not np.all(np.isfinite(params)):
-            return None
-        if not self.family.in_range(params, margin):
-            return None
-        w = self.predict_batch(params)[0]
-        return w if np.all(np.isfinite(w)) else None
-
-    def multipliers(self, params: np.ndarray, k: int = K_MULTIPLIERS) -> tuple[np.ndarray, np.ndarray]:
-        """(lam_g, lam_x) for `params`: the memory's `k` nearest training samples (standardized
-        parameters), inverse-distance weighted."""
-        s = self.stats
-        d = np.linalg.norm((s["memory_params"] - np.asarray(params, float)) / s["p_std"], axis=1)
-        near = np.argsort(d)[:k]
-        weight = 1.0 / (d[near] + 1e-9)
-        lam = (weight / weight.sum()) @ s["memory_lam"][near].astype(float)
-        ng = lam.size - s["w_mean"].size
-        return lam[:ng], lam[ng:]
-
-    def predict_warm_start(self, params: np.ndarray, margin: float = 0.1):
-        """(w, lam_g, lam_x) for `params`: the network's decision vector and the memory's
-        multipliers, for IPOPT's primal-dual warm start (`plan(..., multipliers=)`); None as in
-        `predict`."""
-        w = self.predict(params, margin)
-        return None if w is None else (w, *self.multipliers(params))
+            return self.net(torch.tensor(x, dtype=torch.float32)).numpy().astype(float)
 
     def val_loss(self, val: Dataset, pca_only: bool = False) -> float:
         """Mean squared error of the standardized decision vector on `val` (with `pca_only`: of
@@ -199,32 +163,24 @@ class WarmStartModel:
 
     # -- checkpoints ------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        payload = {
+        """The checkpoint as `baselines.warmstart.inference` reads it (``.npz``: weights, statistics,
+        metadata), written atomically."""
+        arrays = {f"stats/{k}": np.asarray(v) for k, v in self.stats.items()}
+        arrays.update({f"net/{k}": v.detach().numpy() for k, v in self.net.state_dict().items()})
+        meta = {
+            **self.meta,
             "family": self.family.name,
-            "stats": {k: torch.tensor(v) for k, v in self.stats.items()},
-            "state_dict": self.net.state_dict(),
             "n_in": int(self.stats["p_mean"].shape[0]),
             "n_out": int(len(self.stats["basis"]) or self.stats["w_mean"].size),
             "hidden": int(self.meta.get("hidden", 64)),
-            "meta": self.meta,
         }
-        tmp = path.with_suffix(".tmp")
-        torch.save(payload, tmp)
-        tmp.replace(path)
-        return path
+        return atomic_savez(Path(path), meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> WarmStartModel:
-        payload = torch.load(Path(path), weights_only=False)
-        net = _Mlp(payload["n_in"], payload["n_out"], payload["hidden"])
-        net.load_state_dict(payload["state_dict"])
+        ckpt = read_checkpoint(path)
+        meta = ckpt["meta"]
+        net = _Mlp(meta["n_in"], meta["n_out"], meta["hidden"])
+        net.load_state_dict({k: torch.from_numpy(v) for k, v in ckpt["net"].items()})
         net.eval()
-        stats = {k: v.numpy() for k, v in payload["stats"].items()}
-        return cls(payload["family"], stats, net, payload["meta"])
-
-
-def shipped_checkpoint(family_name: str) -> Path:
-    """The small trained checkpoint shipped with the package for `family_name`."""
-    return Path(__file__).parent / "checkpoints" / f"{family_name}.pt"
+        return cls(meta["family"], ckpt["stats"], net, meta)

@@ -270,10 +270,13 @@ def plan_with_fallback(
     config: TOConfig | None = None,
     model: ControlModel | None = None,
     verbose: bool = False,
+    learned: bool = True,
 ) -> TOResult:
-    """`plan` from the gait's heuristic guess, and when that fails, from the nearest shipped
-    references in turn (`fallback_starts`): the on-demand path's planner (``gym.make`` with
-    overrides, ``wl-plan``).
+    """`plan` from the learned warm start where a shipped checkpoint's family contains the
+    scenario (`baselines.warmstart.inference.learned_start`, with `learned`; its decision vector
+    and multipliers), else or when that fails from the gait's heuristic guess, and when that
+    fails, from the nearest shipped references in turn (`fallback_starts`): the on-demand path's
+    planner (``gym.make`` with overrides, ``wl-plan``).
 
     Why: of the 56 variants of ``results/variant_sweep.md`` the heuristic start failed 7 (gaps and
     stairs: capped, or converged on plans that fail the fine-grid check). The shipped nominal plan
@@ -281,7 +284,8 @@ def plan_with_fallback(
     other gaps converge from it on plans 3-6 % over the dynamics check, and the relaxed plan (the
     thesis's coarse TO, a smoother motion) starts them well (``benchmarks/variant_sweep.py``
     measures every start). The result's ``stats["initial_guess"]`` says which start it came from
-    ("heuristic" or ``"shipped:<set>"``) and ``stats["attempts"]`` what each attempt ended with.
+    (``"learned:<family>"``, ``"heuristic"`` or ``"shipped:<set>"``) and ``stats["attempts"]`` what each
+    attempt ended with.
     Raises the last attempt's `PlanningError`, its message naming every attempt."""
     if isinstance(scenario, str):
         scenario = make_scenario(scenario)
@@ -291,10 +295,25 @@ def plan_with_fallback(
         mass_factor = config.mass / (model.params if model is not None else robot or default_robot_params()).total_mass
     attempts: list[dict] = []
     error: PlanningError | None = None
-    starts = [("heuristic", None), *fallback_starts(scenario, config, mass_factor)]
+    starts: list[tuple[str, object]] = [("heuristic", None), *fallback_starts(scenario, config, mass_factor)]
+    if learned:
+        from baselines.warmstart.inference import learned_start  # numpy only: no torch on this path
+
+        found = learned_start(scenario, robot or default_robot_params(), config, model)
+        if found is not None:
+            starts.insert(0, (f"learned:{found[0]}", found[1]))
     for k, (label, guess) in enumerate(starts):
         try:
-            result = plan(scenario, robot, config, initial_guess=guess, verbose=verbose, model=model)
+            if label.startswith("learned"):
+                w, lam_g, lam_x = guess
+                try:
+                    result = plan(scenario, robot, config, initial_guess=w, multipliers=(lam_g, lam_x),
+                                  verbose=verbose, model=model)  # fmt: skip
+                except ConfigError as e:  # a checkpoint of another NLP (stale): not a start
+                    log.warning("the learned start of %s does not fit its NLP (%s): retrain it", scenario.name, e)
+                    continue
+            else:
+                result = plan(scenario, robot, config, initial_guess=guess, verbose=verbose, model=model)
         except PlanningError as e:
             attempts.append({"initial_guess": label, "status": e.status, "failed": list(e.failed or ())})
             error = e

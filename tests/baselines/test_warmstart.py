@@ -11,8 +11,9 @@ torch = pytest.importorskip("torch")
 from baselines.warmstart.dataset import Dataset, generate, load  # noqa: E402
 from baselines.warmstart.evaluate import initializations, nearest  # noqa: E402
 from baselines.warmstart.families import FAMILIES, Family, family_of, split_of  # noqa: E402
+from baselines.warmstart.inference import LearnedStart  # noqa: E402
 from baselines.warmstart.model import WarmStartModel  # noqa: E402
-from planners.to.solver import plan  # noqa: E402
+from planners.to.solver import plan, plan_with_fallback  # noqa: E402
 from wl_envs.scenarios import SCENARIOS  # noqa: E402
 
 # a narrow flat-drive family around the registered Drive (goal (2, 0, 0)): a handful of solves
@@ -67,13 +68,17 @@ def test_learned_initialization_saves_iterations_on_a_training_sample(tiny):
 
 def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
     _, data, model, _ = tiny
-    path = model.save(tmp_path / "drive.pt")
+    path = model.save(tmp_path / "drive.npz")
     again = WarmStartModel.load(path)
     p = data.part("train").params[0]
     assert np.allclose(again.predict(p), model.predict(p))
     assert again.meta["family"] == TINY.name and again.meta["layout_size"] == data.w.shape[1]
     for a, b in zip(again.predict_warm_start(p), model.predict_warm_start(p), strict=True):
         assert np.allclose(a, b)
+    # the planner's reader of the checkpoint (numpy, no torch) predicts the same start
+    light = LearnedStart.load(path)
+    for a, b in zip(light.predict_warm_start(p), model.predict_warm_start(p), strict=True):
+        assert np.abs(a - b).max() <= 1e-5 * max(1.0, np.abs(b).max())
     # the multiplier memory at a training sample's own parameters gives back its multipliers
     lam_g, lam_x = again.multipliers(p)
     train = data.part("train")
@@ -93,16 +98,20 @@ def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["drive", "trot"])
-def test_the_shipped_checkpoints_fit_todays_nlp(name):
-    """A shipped checkpoint predicts a decision vector and multipliers of its family's NLP as it
-    is built today (a change to the TO's rows or variables makes the checkpoints stale: retrain
-    them, `wl-warmstart generate` then `train`), and IPOPT accepts them."""
-    from baselines.warmstart.model import shipped_checkpoint
+def test_the_shipped_checkpoints_fit_todays_nlp_and_start_the_planner(name):
+    """A shipped checkpoint predicts a decision vector and multipliers of its family's NLP as it is
+    built today (a change to the TO's rows or variables makes the checkpoints stale: retrain them,
+    `wl-warmstart generate` then `train`), and the on-demand planner (`plan_with_fallback`, what
+    `wl-plan` and `gym.make` with overrides use) starts the family's registered scenario from it, in
+    fewer IPOPT iterations than the heuristic start takes, to a plan that passes the check."""
+    from baselines.warmstart.inference import shipped_checkpoint
 
     model = WarmStartModel.load(shipped_checkpoint(name))
     fam = FAMILIES[name]
     scenario = SCENARIOS[fam.base]
-    w, lam_g, lam_x = model.predict_warm_start(fam.params_of(scenario))
-    result = plan(scenario, initial_guess=w, multipliers=(lam_g, lam_x), check=False)
-    assert (w.size, lam_g.size, lam_x.size) == (result.nlp.lbw.size, result.nlp.lbg.size, result.nlp.lbw.size)
-    assert model.meta["n_constraints"] == result.nlp.lbg.size
+    result = plan_with_fallback(scenario)
+    assert result.stats["initial_guess"] == f"learned:{name}"
+    w, lam_g, _ = model.predict_warm_start(fam.params_of(scenario))
+    assert (w.size, lam_g.size) == (result.nlp.lbw.size, result.nlp.lbg.size) == (len(result.w), len(result.lam_g))
+    heuristic = plan(scenario)
+    assert result.stats["iterations"] < heuristic.stats["iterations"]

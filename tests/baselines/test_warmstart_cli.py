@@ -70,8 +70,8 @@ def test_eval_needs_test_samples_checkpoints_and_a_writable_out(tmp_path, capsys
     for i in range(10):  # one of the first ten is a test sample
         _fake_sample(tmp_path / "data", "drive", i)
     argv = ["eval", "--family", "drive", "--data", str(tmp_path / "data")]
-    err = _rejected([*argv, "--checkpoint", str(tmp_path / "none.pt")], capsys)
-    assert err.endswith(f"argument --checkpoint: no checkpoint '{tmp_path}/none.pt' for family 'drive'")
+    err = _rejected([*argv, "--checkpoint", str(tmp_path / "none.npz")], capsys)
+    assert err.endswith(f"argument --checkpoint: no checkpoint '{tmp_path}/none.npz' for family 'drive'")
     (tmp_path / "file").write_text("")
     err = _rejected([*argv, "--out", str(tmp_path / "file")], capsys)
     assert err.endswith(
@@ -90,7 +90,7 @@ def test_train_and_eval_never_write_into_the_package_or_results_by_default(tmp_p
     monkeypatch.chdir(tmp_path)
     (tmp_path / "runs" / "warmstart").mkdir(parents=True)
     assert main(["train", "--family", "drive", "--epochs", "1"]) == 0
-    assert written == [tmp_path / "runs" / "warmstart-checkpoints" / "drive.pt"]
+    assert written == [tmp_path / "runs" / "warmstart-checkpoints" / "drive.npz"]
     shipped = model_module.shipped_checkpoint("drive")
     assert shipped.exists() and shipped.parent != written[0].parent
 
