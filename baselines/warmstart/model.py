@@ -23,14 +23,15 @@ in results/): a Sobolev loss on the stored derivatives (weight 0.1 / 1) gave 9 /
 iterations on the drive members against 10 for this model; IPOPT's mu_init 1e-5 or 1e-3 gave the
 same iterations as 1e-4, the monotone barrier update and bound pushes of 1e-4 more.
 Validation loss of the decision vector (standardized MSE): 0.118 drive / 0.102 trot direct,
-0.148 / 0.088 with PCA-8. The shipped checkpoints are trained on 160 solves per family (`wl-warmstart
-train` on `generate --n 200`): validation loss 0.113 / 0.030, median iterations on the 20
-validation members each 10.5 / 6 against 10 / 6 for the 80-solve model (exploratory); on the test
-split 8 against 9 on the members both models were tested on (`results/warmstart_eval*.csv`).
+0.148 / 0.088 with PCA-8 (those figures: an earlier NLP with fewer rows). The shipped checkpoints
+are trained on 160 solves per family of today's NLP (`wl-warmstart train` on `generate --n 200`):
+validation loss 0.052 / 0.068 (8 PCA components: 0.068 / 0.175); on the 40 test members, 22 -> 7
+median IPOPT iterations (`results/warmstart_eval*.csv`).
 
-The checkpoint (`save` / `load`) holds the weights, the normalization statistics, the PCA basis
-(none for the direct MLP), the multiplier memory (float32) and metadata (family, parameter
-ranges, layout size, dataset size, validation loss, versions); 3.6 MB per family (160 samples).
+The checkpoint (`save` / `load`, an ``.npz`` that `baselines.warmstart.inference` reads without
+torch) holds the weights, the normalization statistics, the PCA basis (none for the direct MLP),
+the multiplier memory (float32) and metadata (family, parameter ranges, layout size, number of
+constraints, dataset size, validation loss, versions); 4.3-4.4 MB per family (160 samples).
 `WarmStartModel.predict` returns None for non-finite output or parameters outside the family's
 ranges (out of distribution): callers fall back to the heuristic initialization, flagged.
 """

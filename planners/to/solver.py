@@ -150,9 +150,9 @@ def _options(config: TOConfig, verbose: bool = False) -> dict:
         "ipopt.linear_solver": "mumps",
         # MUMPS without its column permutation (MC64) and with the workspace it estimates, not
         # 10x that: on TrotForward IPOPT's own time (MUMPS's mostly) fell from 4.7 to 2.1 s for
-        # 28 iterations instead of 29; every registered scenario still solved and passed the
-        # check, Gap in 88 iterations instead of 194 and Stairs in 90 instead of 199
-        # (`benchmarks/to_profile.py` times the variants)
+        # 28 iterations instead of 29; the 7 scenarios tried all still solved and passed the
+        # check, the Gap in 88 iterations instead of 194 and the Stairs in 90 instead of 199
+        # (exploratory, scratch runs; `results/wl_plan_timing.md` has all 10 with it)
         "ipopt.mumps_permuting_scaling": 0,
         "ipopt.mumps_mem_percent": 100,
     }
