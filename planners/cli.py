@@ -79,7 +79,8 @@ def _solve_one(
     check_dt = config.check_dt
     reports = result.trajectory.meta["feasibility"]  # the check it passed; then the two usual grids
     for dt in (0.01, 0.04):
-        reports.setdefault(f"dt_{dt}", feasibility_report(result, dt))
+        if f"dt_{dt}" not in reports:  # (setdefault would compute the check the plan passed again)
+            reports[f"dt_{dt}"] = feasibility_report(result, dt)
     fine, coarse = reports[f"dt_{check_dt}"], reports["dt_0.04"]
     # where IPOPT started: the learned start, the gait's heuristic, the nearest shipped reference, or the
     # trajectory given (its file)

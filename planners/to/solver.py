@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import logging
+import os
 import time
 from dataclasses import dataclass
 
@@ -110,6 +111,17 @@ ASSEMBLED = True
 the same NLP (rows, Jacobian and Hessian equal to rounding), set up in a fraction of the time,
 its kernels compiled and the built NLP kept on disk (`planners.to.nlp_cache`)."""
 
+CODEGEN_ENV = "WL_ENVS_TO_CODEGEN"
+
+
+def compile_kernels() -> bool:
+    """Whether `plan` compiles the kernels' local derivatives to C (`planners.to.assembly`; on by
+    default). ``WL_ENVS_TO_CODEGEN=0`` keeps them in casadi's VM, for work that plans many
+    structures once each, where the first build of each would compile for 5-15 s
+    (``WL_ENVS_NO_CODEGEN`` turns off every compiled function, the MPC's too)."""
+    return os.environ.get(CODEGEN_ENV, "1") not in ("0", "false", "no", "off")
+
+
 _SOLVERS: dict[str, ca.Function] = {}
 _SOLVER_CACHE_SIZE = 4
 
@@ -201,7 +213,7 @@ def plan(
     guess, schedule = _guess(scenario, robot, mass, initial_guess)
     t0 = time.perf_counter()
     if ASSEMBLED:  # from the disk cache of built NLPs, else built (and stored)
-        nlp = load_or_build(scenario, robot, schedule, guess, config, model)
+        nlp = load_or_build(scenario, robot, schedule, guess, config, model, compiled=compile_kernels())
     else:
         nlp = NlpFormulation(scenario, robot, schedule, guess, config, model=model)
     build_s = time.perf_counter() - t0

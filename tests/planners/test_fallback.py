@@ -36,7 +36,7 @@ def test_a_variant_the_heuristic_start_fails_is_planned_from_the_shipped_one(mon
 
     monkeypatch.setattr(solver, "plan", plan)
     scenario = make_scenario("Drive", goal_x=1.7, goal_y=0.1)
-    result = solver.plan_with_fallback(scenario, params)
+    result = solver.plan_with_fallback(scenario, params, learned=False)  # (a drive-family goal)
     assert starts[0] is None and starts[1].meta["scenario"] == "Drive"
     assert result.stats["initial_guess"] == "shipped:nominal"
     assert [a["initial_guess"] for a in result.stats["attempts"]] == ["heuristic", "shipped:nominal"]

@@ -3,6 +3,8 @@ the NLP instead of building it, and solves it to the same numbers."""
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -14,10 +16,18 @@ from wl_envs.scenarios import make_scenario
 SCENARIO = make_scenario("Drive", duration=1.0, goal_xy=(0.8, 0.0))
 
 
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    return tmp_path_factory.mktemp("nlp_cache")  # the compiled kernels are shared by the tests here
+
+
 @pytest.fixture
-def cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("WL_ENVS_CACHE", str(tmp_path))
-    return tmp_path / "nlp"
+def cache(root, monkeypatch):
+    """An empty NLP cache (plan()'s default: compiled kernels)."""
+    monkeypatch.setenv("WL_ENVS_CACHE", str(root))
+    monkeypatch.setenv("WL_ENVS_TO_CODEGEN", "1")
+    shutil.rmtree(root / "nlp", ignore_errors=True)
+    return root / "nlp"
 
 
 def test_a_cached_nlp_solves_to_the_same_plan(cache):
