@@ -200,14 +200,24 @@ def load_or_build(scenario, robot, schedule, guess, config: TOConfig, model, com
         return nlp
     nlp.assembled().functions(compiled)
     if path is not None:
+        _store(path, _state(nlp))
+    return nlp
+
+
+def _store(path: Path, state: dict) -> None:
+    """Write an entry atomically (a concurrent process sees it whole or not at all); a full or
+    read-only disk costs the entry, with a warning, not the plan."""
+    tmp = None
+    try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                pickle.dump(_state(nlp), f, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(tmp, path)  # atomic: a concurrent process sees the entry whole or not at all
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with os.fdopen(fd, "wb") as f:
+            pickle.dump(state, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, path)
+        tmp = None
         _prune(path.parent)
-    return nlp
+    except OSError as e:
+        log.warning("the NLP could not be stored in %s (%s); it will be built again next time", path.parent, e)
+    finally:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)

@@ -26,8 +26,11 @@ def cache(root, monkeypatch):
     """An empty NLP cache (plan()'s default: compiled kernels)."""
     monkeypatch.setenv("WL_ENVS_CACHE", str(root))
     monkeypatch.setenv("WL_ENVS_TO_CODEGEN", "1")
-    shutil.rmtree(root / "nlp", ignore_errors=True)
-    return root / "nlp"
+    folder = root / "nlp"
+    if folder.is_file():
+        folder.unlink()
+    shutil.rmtree(folder, ignore_errors=True)
+    return folder
 
 
 def test_a_cached_nlp_solves_to_the_same_plan(cache):
@@ -82,3 +85,11 @@ def test_the_key_follows_the_structure_and_the_cache_can_be_off(cache, monkeypat
     monkeypatch.setenv("WL_ENVS_NLP_CACHE", "0")
     assert isinstance(plan(SCENARIO, config=TOConfig(max_iter=199)).nlp, NlpFormulation)
     assert len(list(cache.glob("*.pkl"))) == 2
+
+
+def test_an_unwritable_cache_costs_the_entry_not_the_plan(cache):
+    """Where the entry cannot be written (here the cache folder's name is taken by a file) the
+    plan is made and returned, with a warning."""
+    cache.write_text("not a folder")
+    result = plan(SCENARIO)
+    assert result.stats["success"] and isinstance(result.nlp, NlpFormulation) and cache.is_file()
