@@ -154,8 +154,8 @@ class KernelGroup:
 
     def state(self) -> dict:
         """What `AssembledNlp.functions` needs of the group (`AssembledNlp.state`); the functions
-        serialized, and deserialized on first use (`__getattr__`): where their compiled libraries
-        are cached, they are never needed."""
+        serialized, and deserialized on first use (`__getattr__`): where the local derivatives'
+        compiled libraries are cached, only the kernel itself is."""
         state = {k: _pack(getattr(self, k)) for k in self._STATE if k not in self._FUNCTIONS}
         state["serialized"] = {k: getattr(self, k).serialize() for k in self._FUNCTIONS}
         state["names"] = {k: getattr(self, k).name() for k in self._FUNCTIONS}
