@@ -108,8 +108,9 @@ class LearnedStart:
 
 def learned_start(scenario, robot, config, model) -> tuple[str, tuple] | None:
     """(family name, (w, lam_g, lam_x)) of the shipped checkpoint whose family contains
-    `scenario`, for the default robot, TO configuration and control model; None where none does,
-    or where the checkpoint does not fit the NLP's size (stale: retrain it)."""
+    `scenario`, for the default robot, TO configuration and control model; None where none does
+    (or the prediction falls back, `LearnedStart.predict`). A checkpoint that no longer fits the
+    NLP is refused by `plan` (`ConfigError`; `plan_with_fallback` then starts from the heuristic)."""
     from baselines.warmstart.families import FAMILIES
     from planners.to.formulation import TOConfig
     from wl_envs.robot.control_model import ControlModel
