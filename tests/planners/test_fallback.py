@@ -52,3 +52,15 @@ def test_a_variant_the_heuristic_start_fails_is_planned_from_the_shipped_one(mon
     monkeypatch.setattr(solver, "plan", fails)
     with pytest.raises(PlanningError, match="tried from heuristic: Maximum_CpuTime_Exceeded; from shipped:relaxed"):
         solver.plan_with_fallback(scenario, params, relaxed_config())
+
+
+def test_a_stale_learned_start_falls_back_to_the_heuristic(monkeypatch, caplog):
+    """A checkpoint that no longer fits the NLP (`plan` refuses its sizes) is skipped, with a
+    warning, and the plan comes from the heuristic start."""
+    from baselines.warmstart import inference
+
+    monkeypatch.setattr(inference, "learned_start", lambda *a: ("drive", (np.zeros(3), np.zeros(2), np.zeros(3))))
+    with caplog.at_level("WARNING", logger="planners.to"):
+        result = solver.plan_with_fallback(make_scenario("Drive", duration=1.0, goal_xy=(0.8, 0.0)))
+    assert result.stats["initial_guess"] == "heuristic" and result.stats["success"]
+    assert "does not fit its NLP" in caplog.text
