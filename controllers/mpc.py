@@ -22,19 +22,20 @@ the CoM, which sits ``c_B`` from the base origin):
 one RK4 step per knot interval of ``knot_dt`` over ``N`` knots (1 s horizon by default).
 
 **Wheel-aware model** (``model="wheels"``; Bjelonic et al. 2020, arXiv:2010.06322): the state is
-``[p, Theta, v, omega, r_LF, r_RF, r_LH, r_RH]`` (24), the contact points starting where the
-wheels measurably are, and the input adds each wheel's rolling speed s_i [m/s] (block ``s``).
-A stance wheel moves only along its rolling direction, ``r_i' = s_i d_i(Theta)`` with d_i the
-base's heading projected onto the terrain plane (the non-holonomic constraint: a non-steerable
-wheel rolls along the base's x axis and cannot slide sideways); a swinging wheel follows the
-plan's contact-point velocity. The lever arms of the forces are then the predicted contact
-points, and the cost adds each wheel's horizontal offset from the base against the plan's
-(``w_offset``: the legs' reach; the WBC's posture task holds the plan's leg posture), its
-contact point against the plan's (``w_contact``) and its rolling speed against the plan's
-(``w_rolling``). The WBC tracks the planned rolling speeds (with their feedback) as wheel-spin
-targets.
+``[p, Theta, v, omega, r_LF, r_RF, r_LH, r_RH]`` (24), the contact points starting where the wheels
+measurably are, and the input adds each wheel's rolling speed s_i [m/s] (block ``s``). A stance
+wheel moves only along its rolling direction, ``r_i' = s_i d_i(Theta)`` with d_i the base's heading
+projected onto the terrain plane (the non-holonomic constraint: a non-steerable wheel rolls along
+the base's x axis and cannot slide sideways); a swinging wheel follows the plan's contact-point
+velocity (one explicit step per interval, the heading held at its start; the body's RK4 step takes
+the lever arms at the interval's midpoint: `_wheel_step_linearization`). The lever arms of the
+forces are then the predicted contact points, and the cost adds each wheel's horizontal offset from
+the base against the plan's (``w_offset``: the legs' reach; the WBC's posture task holds the plan's
+leg posture), its contact point against the plan's (``w_contact``) and its rolling speed against the
+plan's (``w_rolling``). The WBC tracks the planned rolling speeds (with their feedback) as
+wheel-spin targets.
 
-**Real-time iteration**: at each update the RK4 steps are linearized about the previous plan
+**Real-time iteration**: at each update the model's steps are linearized about the previous plan
 shifted in time (the reference before the first plan) with casadi-generated derivatives, mapped
 over the horizon and compiled to C (`wl_envs.codegen`), and one QP is solved.
 
@@ -127,6 +128,15 @@ class MpcConfig:
             rolling speeds then only predict). Measured (`benchmarks/robustness_ablation.py`,
             35 episodes each, tracking against not): survival under `hardware` 86 against 71 %,
             `actuator` 91 against 94 %; error on `nominal` and `push` 1.1 and 0.9 mm lower.
+        gain_refresh: the Riccati recursion over the whole horizon runs every `gain_refresh`-th
+            update (1: every update); the updates in between recompute only the first
+            `gain_stages` stages, from the last whole recursion's cost-to-go at the knot they end
+            on (shifted by the knots elapsed; the later gains are that recursion's, shifted, its
+            last held). The whole recursion was a fifth of a wheel-aware update. Measured on
+            TrotForward and Gap (seed 0, wheel-aware): the first gain then differs from the whole
+            recursion's by 0.2 % median, 1.4 % at most (relative, max-norm). Updates off the knot
+            grid (a rate other than one knot per update) always run the whole recursion.
+        gain_stages: the stages recomputed between whole recursions (>= 1).
     """
 
     horizon_s: float = 1.0
@@ -150,6 +160,8 @@ class MpcConfig:
     w_contact: float = 1e2
     w_rolling: float = 10.0
     track_rolling: bool = True
+    gain_refresh: int = 4
+    gain_stages: int = 4
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -158,6 +170,10 @@ class MpcConfig:
             raise ConfigError(f"need knot_dt > 0 and horizon_s >= 2 knot_dt; got {self.knot_dt}, {self.horizon_s}")
         if self.update_rate_hz <= 0:
             raise ConfigError(f"update_rate_hz must be > 0, got {self.update_rate_hz}")
+        if not isinstance(self.gain_refresh, int) or self.gain_refresh < 1:
+            raise ConfigError(f"gain_refresh must be an integer >= 1, got {self.gain_refresh!r}")
+        if not isinstance(self.gain_stages, int) or self.gain_stages < 1:
+            raise ConfigError(f"gain_stages must be an integer >= 1, got {self.gain_stages!r}")
 
     @property
     def n_knots(self) -> int:
@@ -191,6 +207,12 @@ class MpcPlan:
         s = (t - self.t0) / self.knot_dt
         j = min(max(int(np.floor(s + 1e-9)), 0), len(self.u) - 1)
         return j, min(max(s - j, 0.0), 1.0)
+
+    def intervals(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`interval` at each of `times` (n,): (indices (n,), fractions (n,))."""
+        s = (np.asarray(times, float) - self.t0) / self.knot_dt
+        j = np.clip(np.floor(s + 1e-9).astype(int), 0, len(self.u) - 1)
+        return j, np.clip(s - j, 0.0, 1.0)
 
     def state(self, t: float) -> np.ndarray:
         """x*(t), linear between knots (held past the horizon)."""
@@ -311,15 +333,20 @@ def _srb_rhs(mass: float, inertia_B: np.ndarray, com_B: np.ndarray, gravity_W: n
 def _wheel_step_linearization(
     mass: float, inertia_B: np.ndarray, com_B: np.ndarray, gravity_W: np.ndarray, h: float
 ) -> ca.Function:
-    """casadi: (x, u, s, c, w, n) -> (F, dF/dx, dF/d[u; s]) of one RK4 step of length h of the
+    """casadi: (x, u, s, c, w, n) -> (F, dF/dx, dF/d[u; s]) of one step of length h of the
     wheel-aware model (the module docstring): x (24,) the state with the contact points, u the
     forces in units of F_SCALE and s the rolling speeds [m/s], held over the step; c (4,) 1 for a
     wheel in contact over the step, 0 in the air; w (12,) the plan's contact-point velocities (a
     swinging wheel's); n (12,) the terrain normals at the contact points.
 
-    Base: the single rigid body of `_srb_step_linearization`, its lever arms the predicted contact
-    points; stance wheel i: ``r_i' = s_i d_i``, ``d_i`` the base's x axis projected onto the plane
-    of normal n_i and normalized; swing wheel i: ``r_i' = w_i``.
+    Contact points: ``r_i+ = r_i + h r_i'`` with, for a stance wheel, ``r_i' = s_i d_i``, ``d_i``
+    the base's x axis at the step's start projected onto the plane of normal n_i and normalized,
+    and for a swinging wheel ``r_i' = w_i`` (exact for a constant heading; within a 50 ms step
+    the heading turns by at most a few hundredths of a radian). Base: RK4 of the single rigid body
+    of `_srb_step_linearization`, its lever arms the contact points at the step's midpoint,
+    ``r_i + h/2 r_i'``. Each point's next value then depends only on itself, the attitude and its
+    rolling speed: a sparser Jacobian than RK4 through the points (189 instead of 441 entries of
+    dF/dx), and so a smaller factorization of the MPC's QP.
     """
     x = ca.SX.sym("x", NXW)
     u = ca.SX.sym("u", NU)
@@ -328,23 +355,25 @@ def _wheel_step_linearization(
     w = ca.SX.sym("w", NU)
     n = ca.SX.sym("n", NU)
     rhs_base = _srb_rhs(mass, inertia_B, com_B, gravity_W)
+    heading = rhs_base(x[:NX], u, x[NX:])[1][:, 0]
+    rates = []
+    for i in range(NS):
+        ni = n[3 * i : 3 * i + 3]
+        d = heading - ca.dot(heading, ni) * ni
+        d = d / ca.norm_2(d)
+        rates.append(c[i] * s[i] * d + (1 - c[i]) * w[3 * i : 3 * i + 3])
+    rates = ca.vertcat(*rates)
+    lever_points = x[NX:] + 0.5 * h * rates
 
     def rhs(xx):
-        base, R = rhs_base(xx[:NX], u, xx[NX:])
-        heading = R[:, 0]
-        rates = []
-        for i in range(NS):
-            ni = n[3 * i : 3 * i + 3]
-            d = heading - ca.dot(heading, ni) * ni
-            d = d / ca.norm_2(d)
-            rates.append(c[i] * s[i] * d + (1 - c[i]) * w[3 * i : 3 * i + 3])
-        return ca.vertcat(base, *rates)
+        return rhs_base(xx, u, lever_points)[0]
 
-    k1 = rhs(x)
-    k2 = rhs(x + 0.5 * h * k1)
-    k3 = rhs(x + 0.5 * h * k2)
-    k4 = rhs(x + h * k3)
-    F = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    base = x[:NX]
+    k1 = rhs(base)
+    k2 = rhs(base + 0.5 * h * k1)
+    k3 = rhs(base + 0.5 * h * k2)
+    k4 = rhs(base + h * k3)
+    F = ca.vertcat(base + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), x[NX:] + h * rates)
     us = ca.vertcat(u, s)
     return ca.Function("wheel_step", [x, u, s, c, w, n], [F, ca.jacobian(F, x), ca.jacobian(F, us)])
 
@@ -378,6 +407,9 @@ class FeedbackMpc:
         make = _wheel_step_linearization if self.wheels else _srb_step_linearization
         step = make(self.mass, self.inertia_B, self.com_B, model.gravity_W, cfg.knot_dt)
         self._linearize = compiled_numpy(step.map(self.N))
+        # the linearization's structural zeros stay out of the QP's pattern (and so out of
+        # OSQP's factorization)
+        self._structure = tuple(np.array(ca.DM(step.sparsity_out(i), 1)) != 0 for i in (1, 2))
         self.qp = self._build_qp(robot)
         self.reset()
 
@@ -399,7 +431,7 @@ class FeedbackMpc:
             costs.append(RollingTracking(cfg.w_rolling, NS))
             inputs = (("u", NU), ("s", NS))
         cones = self.cones = ForceCones(N, len(LEGS), self.control_model.friction, cfg.f_max / F_SCALE, FRICTION_FACETS)
-        constraints = [SrbDynamics(N, nx, self.n_inputs, inputs), cones]
+        constraints = [SrbDynamics(N, nx, self.n_inputs, inputs, self._structure), cones]
         if cfg.torque_limits:
             torque_map, torque_offset = _leg_torque_maps(robot, self.reference)
             envelopes = self.control_model.envelopes
@@ -414,6 +446,14 @@ class FeedbackMpc:
         self._Q = costs[0].Q  # the Riccati recursion's weights are the QP's
         self._R = qp.knot_hessians["u"][0]
         self._R_s = qp.knot_hessians["s"][0] if self.wheels else None
+        # the Riccati recursion's input weights in physical units, and its selections of the
+        # inputs that act per contact pattern (filled as patterns appear)
+        self._R_phys = self._R / F_SCALE**2
+        self._scale = np.full(self.n_inputs, F_SCALE)
+        if self.wheels:  # the rolling speeds are in m/s, and act only in contact
+            self._R_phys = np.block([[self._R_phys, np.zeros((NU, NS))], [np.zeros((NS, NU)), self._R_s]])
+            self._scale[NU:] = 1.0
+        self._selections: dict = {}
         return qp
 
     def _wheel_state_weights(self, q_diag: np.ndarray) -> np.ndarray:
@@ -443,11 +483,12 @@ class FeedbackMpc:
         self._z = None
         self.stats = MpcStats()
         self._solver = None
+        self._riccati = None  # the last whole recursion: (t, updates since, cost-to-go (N+1), K)
 
     # -- one update ----------------------------------------------------------------------------
     def _reference_at(self, times: np.ndarray):
         ref = self.reference
-        idx = np.array([ref.index(t) for t in times])
+        idx = ref.indices(times)
         euler = matrix_to_euler(ref.base_R[idx])
         euler[:, 2] = np.unwrap(euler[:, 2])
         x = np.concatenate([ref.base_pos[idx], euler, ref.base_vel[idx], ref.base_omega[idx]], axis=1)
@@ -474,25 +515,31 @@ class FeedbackMpc:
         self.stats.updates += 1
         step = self._step(t, x, keep_model)
         res = self._solve(t, step)
-        solve_time = time.perf_counter() - t_start
-        self.stats.solve_times_s.append(solve_time)
         self.stats.iterations.append(int(res.info.iter))
         self.stats.last_status = res.info.status
-        if solve_time > 1.0 / self.config.update_rate_hz:
-            self.stats.late += 1
         ok = res.info.status_val in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
         if not ok or res.x is None or not np.all(np.isfinite(res.x)):
             self.stats.failures += 1
+            self._timed(t_start)
             return False
         N, z = self.N, res.x
         self._z = z
         X = np.vstack([step.x0, z[self.layout["x"]].reshape(N, self.nx)])
         U = z[self.layout["u"]].reshape(N, NU) * F_SCALE
         U[np.repeat(~step.contact, 3, axis=1)] = 0.0
-        K = self._gains(step.models, step.contact)
+        K = self._gains(step.models, step.contact, t)
         rolling = z[self.layout["s"]].reshape(N, NS) if self.wheels else None
         self.plan = MpcPlan(t, self.config.knot_dt, X, U, K, step.contact, rolling)
+        self._timed(t_start)
         return True
+
+    def _timed(self, t_start: float) -> None:
+        """Record the update's wall time, from its start (`perf_counter`) to now: the reference,
+        the linearization, the QP's update and solve, and the gains."""
+        elapsed = time.perf_counter() - t_start
+        self.stats.solve_times_s.append(elapsed)
+        if elapsed > 1.0 / self.config.update_rate_hz:
+            self.stats.late += 1
 
     def _step(self, t: float, x: np.ndarray, keep_model: bool) -> MpcStep:
         """The reference over the horizon from `t` and the local model about the real-time
@@ -505,7 +552,7 @@ class FeedbackMpc:
         if x0.shape != (self.nx,):
             raise ValueError(f"the {self.config.model!r} MPC's state has {self.nx} entries, got shape {x0.shape}")
         x0[5] = x_ref[0, 5] + ((x0[5] - x_ref[0, 5] + np.pi) % (2 * np.pi) - np.pi)  # yaw next to the plan's
-        mid = np.array([self.reference.index(tt) for tt in times[:-1] + 0.5 * cfg.knot_dt])
+        mid = self.reference.indices(times[:-1] + 0.5 * cfg.knot_dt)
         contact = self.reference.contact[mid]
         f_ref = self.reference.wheel_force[idx[:-1]] * contact[..., None]
         step = MpcStep(x0, x_ref, contact, mid, f_ref, self.reference.base_acc[idx[:-1]], [])
@@ -519,7 +566,7 @@ class FeedbackMpc:
             _, x_lin, u_lin, F, A_all, B_all = self._model
         else:
             if self.plan is not None:
-                guess = self._shifted_guess(t, x0)
+                guess = step.guess = self._shifted_guess(t)
                 x_lin = np.vstack([x0, guess[: (N - 1) * nx].reshape(N - 1, nx)])
                 rest = guess[N * nx :]
                 u_lin = (
@@ -573,41 +620,50 @@ class FeedbackMpc:
         else:
             self._solver.update(q=q, l=lower, u=upper, Ax=Ax)
         if self._z is not None and self.plan is not None:
-            self._solver.warm_start(x=self._shifted_guess(t, step.x0), y=None)
+            guess = step.guess if step.guess is not None else self._shifted_guess(t)
+            self._solver.warm_start(x=guess, y=None)
         return self._solver.solve(raise_error=False)
 
-    def _shifted_guess(self, t: float, x0: np.ndarray) -> np.ndarray:
+    def _shifted_guess(self, t: float) -> np.ndarray:
         """The previous plan, shifted to the new knot times (held past its end)."""
         plan, N = self.plan, self.N
         times = t + self.config.knot_dt * np.arange(N + 1)
-        xs = np.array([plan.state(tt) for tt in times[1:]])
-        j = [plan.interval(tt)[0] for tt in times[:-1]]
-        us = plan.u[j] / F_SCALE
+        j, a = plan.intervals(times)
+        xs = (1 - a[1:, None]) * plan.x[j[1:]] + a[1:, None] * plan.x[j[1:] + 1]
+        us = plan.u[j[:-1]] / F_SCALE
         parts = [xs.reshape(-1), us.reshape(-1)]
         if plan.s is not None:
-            parts.append(plan.s[j].reshape(-1))
+            parts.append(plan.s[j[:-1]].reshape(-1))
         return np.concatenate(parts)
 
-    def _gains(self, models, contact) -> np.ndarray:
-        """Riccati recursion of the QP's local model and cost, lifted wheels' forces eliminated."""
+    def _gains(self, models, contact, t: float) -> np.ndarray:
+        """Riccati recursion of the QP's local model and cost, lifted wheels' forces eliminated:
+        over the whole horizon, or (`MpcConfig.gain_refresh`) over its first stages from the last
+        whole recursion's cost-to-go."""
         cfg, N = self.config, self.N
-        S = cfg.w_terminal * self._Q
         K = np.zeros((N, self.n_inputs, self.nx))
-        R_phys = self._R / F_SCALE**2
-        scale = np.full(self.n_inputs, F_SCALE)
-        if self.wheels:  # the rolling speeds are in m/s, and act only in contact
-            R_phys = np.block([[R_phys, np.zeros((NU, NS))], [np.zeros((NS, NU)), self._R_s]])
-            scale[NU:] = 1.0
-        selections: dict = {}  # per contact pattern: the inputs that act, their scale and R
-        for k in range(N - 1, -1, -1):
+        stages, last = N, self._riccati
+        if last is not None and last[1] + 1 < cfg.gain_refresh:
+            shift = (t - last[0]) / cfg.knot_dt
+            j = round(shift)
+            if j >= 1 and abs(shift - j) < 1e-6 and cfg.gain_stages + j <= N:
+                stages = cfg.gain_stages
+                S = last[2][stages + j]
+                held = np.minimum(np.arange(stages, N) + j, N - 1)
+                K[stages:] = last[3][held]
+        if stages == N:
+            S = cfg.w_terminal * self._Q
+            to_go = [None] * N + [S]
+        selections = self._selections  # per contact pattern: the inputs that act, their scale and R
+        for k in range(stages - 1, -1, -1):
             Phi, G, _ = models[k]
-            key = tuple(contact[k])
+            key = contact[k].tobytes()
             if key not in selections:
                 cols = np.repeat(contact[k], 3)
                 if self.wheels:
                     cols = np.concatenate([cols, contact[k]])
                 cols = np.flatnonzero(cols)
-                selections[key] = (cols, scale[cols], R_phys[np.ix_(cols, cols)])
+                selections[key] = (cols, self._scale[cols], self._R_phys[np.ix_(cols, cols)])
             cols, scale_k, R = selections[key]
             B = G[:, cols] / scale_k
             if B.shape[1]:
@@ -618,6 +674,12 @@ class FeedbackMpc:
             else:
                 S = self._Q + Phi.T @ S @ Phi
             S = 0.5 * (S + S.T)
+            if stages == N:
+                to_go[k] = S
+        if stages == N:
+            self._riccati = (t, 0, to_go, K)
+        else:
+            self._riccati = (last[0], last[1] + 1, last[2], last[3])
         return K
 
     # -- measured state ------------------------------------------------------------------------

@@ -43,6 +43,8 @@ class MpcStep:
             ``x_k+1 = Phi_k x_k + G_k u_k + c_k`` (u in units of F_SCALE; with the rolling
             speeds s_k [m/s] after the forces in the wheel-aware model).
         s_ref: Shape (N, n_wheels): the reference's rolling speeds [m/s] (wheel-aware model).
+        guess: the previous plan shifted to this update's knots, in the QP's variables (the
+            linearization point and OSQP's warm start), or None before the first plan.
     """
 
     x0: np.ndarray
@@ -53,6 +55,7 @@ class MpcStep:
     base_acc_ref: np.ndarray
     models: list
     s_ref: np.ndarray | None = None
+    guess: np.ndarray | None = None
 
     @property
     def u_ref(self) -> np.ndarray:
@@ -154,27 +157,46 @@ class BaseAcceleration:
 class SrbDynamics:
     """The local model as equalities, one block row per interval:
     ``x_k+1 - Phi_k x_k - G_k u_k = c_k`` (``+ Phi_0 x_0`` on the right for k = 0). `inputs`:
-    the input blocks and their sizes per knot, in the order of G's columns (default: ``u`` alone)."""
+    the input blocks and their sizes per knot, in the order of G's columns (default: ``u`` alone).
+    `structure`: optional boolean masks (nx x nx, nx x nu) of the entries of Phi and G that can be
+    nonzero (the linearization's structural sparsity); entries outside them are left out of A's
+    pattern, which shrinks OSQP's factorization. Default: Phi and G dense."""
 
-    def __init__(self, n_knots: int, nx: int, nu: int, inputs: tuple[tuple[str, int], ...] | None = None):
+    def __init__(
+        self,
+        n_knots: int,
+        nx: int,
+        nu: int,
+        inputs: tuple[tuple[str, int], ...] | None = None,
+        structure: tuple[np.ndarray, np.ndarray] | None = None,
+    ):
         self.inputs = inputs or (("u", nu),)
         if sum(size for _, size in self.inputs) != nu:
             raise ValueError(f"input blocks {self.inputs} do not add up to nu = {nu}")
         self.n, self.nx, self.nu = n_knots, nx, nu
         self.n_rows = n_knots * nx
+        if structure is None:
+            structure = (np.ones((nx, nx), bool), np.ones((nx, nu), bool))
+        phi, g = (np.asarray(m, bool) for m in structure)
+        if phi.shape != (nx, nx) or g.shape != (nx, nu):
+            raise ValueError(f"structure masks must be ({nx}, {nx}) and ({nx}, {nu}); got {phi.shape}, {g.shape}")
+        self._phi, self._g = phi, g
+        self._dense = bool(phi.all() and g.all())
 
     def pattern(self, layout: VariableLayout) -> tuple[np.ndarray, np.ndarray]:
         nx, rows, cols = self.nx, [], []
+        phi_rows, phi_cols = np.nonzero(self._phi)  # row-major, as `values` reads them
+        g_rows, g_cols = np.nonzero(self._g)
         for k in range(self.n):
             r = k * nx + np.arange(nx)
             rows.append(r)
             cols.append(_knot_columns(layout, "x", k, nx))  # x_k+1
             if k > 0:
-                rows.append(np.repeat(r, nx))
-                cols.append(np.tile(_knot_columns(layout, "x", k - 1, nx), nx))  # x_k, row-major
-            rows.append(np.repeat(r, self.nu))
-            inputs = [_knot_columns(layout, block, k, size) for block, size in self.inputs]
-            cols.append(np.tile(np.concatenate(inputs), nx))
+                rows.append(r[phi_rows])
+                cols.append(_knot_columns(layout, "x", k - 1, nx)[phi_cols])  # x_k
+            inputs = np.concatenate([_knot_columns(layout, block, k, size) for block, size in self.inputs])
+            rows.append(r[g_rows])
+            cols.append(inputs[g_cols])
         return np.concatenate(rows), np.concatenate(cols)
 
     def values(self, step: MpcStep) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -183,11 +205,11 @@ class SrbDynamics:
         for k, (Phi, G, c) in enumerate(step.models):
             parts.append(np.ones(nx))
             if k > 0:
-                parts.append(-Phi.reshape(-1))
+                parts.append(-Phi.reshape(-1) if self._dense else -Phi[self._phi])
                 rhs[k * nx : (k + 1) * nx] = c
             else:
                 rhs[0:nx] = c + Phi @ step.x0
-            parts.append(-G.reshape(-1))
+            parts.append(-G.reshape(-1) if self._dense else -G[self._g])
         return np.concatenate(parts), rhs, rhs
 
 
@@ -266,8 +288,9 @@ class SparseQpAssembler:
     """``minimize 0.5 z'Pz + q'z  s.t.  l <= A z <= u`` from `costs` and `constraints` (rows
     stacked in the order given) over `layout`, with N knots per block.
 
-    P is constant: block diagonal, each knot's block the sum of its block's costs' Hessians.
-    A's pattern is fixed at construction; `assemble` gives its values in CSC order (`indices`,
+    P is constant: block diagonal, each knot's block the sum of its block's costs' Hessians, kept
+    as its upper triangle without zeros (OSQP factorizes every stored entry, zero or not). A's
+    pattern is fixed at construction; `assemble` gives its values in CSC order (`indices`,
     `indptr`), so OSQP can update them in place.
     """
 
@@ -288,7 +311,8 @@ class SparseQpAssembler:
         self.indices, self.indptr = order.indices.copy(), order.indptr.copy()
         self.knot_hessians = {block: self._knot_hessian(block) for block in layout.blocks}
         blocks = [self.knot_hessians[b][k] for b in layout.blocks for k in range(n_knots)]
-        self.P = sparse.block_diag(blocks, format="csc")
+        self.P = sparse.triu(sparse.block_diag(blocks), format="csc")
+        self.P.eliminate_zeros()
 
     def _knot_size(self, block: str) -> int:
         s = self.layout[block]

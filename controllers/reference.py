@@ -127,6 +127,10 @@ class ControlReference:
         """The grid index of time `time_s` [s] (held at the last sample)."""
         return min(max(round(time_s / self.dt), 0), self.n - 1)
 
+    def indices(self, times_s: np.ndarray) -> np.ndarray:
+        """`index` of each of `times_s` (n,) [s], at once (the same rounding: half to even)."""
+        return np.clip(np.rint(np.asarray(times_s, float) / self.dt).astype(int), 0, self.n - 1)
+
     def target(self, k: int) -> WbcTarget:
         """The WBC target at grid index `k` (clipped to the grid); arrays are views. Every
         `WbcTarget` field is the row k of the attribute of the same name."""

@@ -17,6 +17,7 @@ import numpy as np
 import osqp
 import pinocchio as pin
 import pytest
+from scipy import sparse
 
 from controllers.expert import ExpertPolicy
 from controllers.mpc import FeedbackMpc, MpcConfig
@@ -383,6 +384,8 @@ def test_mpc_costs_vanish_at_their_targets_and_sum_in_the_hessian():
     assert np.array_equal(state.hessian(N_KNOTS - 1), 3.0 * state.hessian(0))
     assembler = SparseQpAssembler(_layout(), N_KNOTS, [state, force, acc], [SrbDynamics(N_KNOTS, NX, NU)])
     P = assembler.P.toarray()
+    assert not np.tril(P, -1).any() and np.all(assembler.P.data != 0)  # upper triangle, no stored zeros
+    P = P + np.triu(P, 1).T
     u0 = assembler.layout["u"].start
     assert np.array_equal(P[u0 : u0 + NU, u0 : u0 + NU], force.hessian(0) + acc.hessian(0))
     q, *_ = assembler.assemble(step)
@@ -411,11 +414,15 @@ def test_assembled_mpc_qp_equals_the_one_before_the_composition(key, trot_policy
     model = ControlModel(trot_policy.env.robot, 0.8, envelope=False)  # as recorded
     mpc = FeedbackMpc(model, trot_policy.reference, config)
     assert mpc.update(float(t), REFERENCE[f"{key}/x"])
-    for name in ("P", "A"):
-        for part in ("indices", "indptr"):
-            assert np.array_equal(getattr(seen[name], part), REFERENCE[f"{key}/{name}_{part}"]), f"{name} pattern"
-        np.testing.assert_allclose(seen[name].data, REFERENCE[f"{key}/{name}_data"], rtol=1e-13, atol=1e-13)
+    for name in ("P", "A"):  # the same matrices (the patterns now leave out structural zeros)
+        recorded = sparse.csc_matrix(
+            tuple(REFERENCE[f"{key}/{name}_{part}"] for part in ("data", "indices", "indptr")), shape=seen[name].shape
+        ).toarray()
+        if name == "P":  # recorded whole, now its upper triangle
+            recorded = np.triu(recorded)
+        np.testing.assert_allclose(seen[name].toarray(), recorded, rtol=1e-13, atol=1e-13, err_msg=name)
     for name in ("q", "l", "u"):
         np.testing.assert_allclose(seen[name], REFERENCE[f"{key}/{name}"], rtol=1e-13, atol=1e-13, err_msg=name)
-    np.testing.assert_allclose(mpc.plan.u, REFERENCE[f"{key}/plan_u"], rtol=1e-9, atol=1e-9)
+    # the same QP, factorized with a smaller pattern: the solution agrees to rounding [N]
+    np.testing.assert_allclose(mpc.plan.u, REFERENCE[f"{key}/plan_u"], rtol=1e-7, atol=1e-7)
     np.testing.assert_allclose(mpc.plan.K[0], REFERENCE[f"{key}/plan_K0"], rtol=1e-9, atol=1e-9)

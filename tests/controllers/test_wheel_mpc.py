@@ -51,13 +51,13 @@ def test_with_wheels_at_rest_the_model_is_the_rigid_body_and_swings_follow_the_p
 
 
 def test_stance_wheels_roll_along_their_heading_only():
-    """Without rotation over the step, a stance wheel's contact point moves h s_i along the base's
-    x axis projected onto its terrain plane: never sideways (the non-holonomic constraint), even
-    with the base sliding sideways."""
+    """A stance wheel's contact point moves h s_i along the base's x axis at the step's start,
+    projected onto its terrain plane: never sideways (the non-holonomic constraint), even with the
+    base sliding sideways and turning."""
     _, wheels = _models()
     rng = np.random.default_rng(1)
     for _ in range(5):
-        x, points = _state(rng, omega=False)
+        x, points = _state(rng)
         x[6:9] = rng.normal(size=3)  # a base velocity with a lateral part
         s = rng.normal(size=NS)
         normals = rng.normal(size=(4, 3)) * 0.2 + [0.0, 0.0, 1.0]
@@ -121,9 +121,43 @@ def test_wheel_aware_mpc_absorbs_a_push_the_fixed_contact_mpc_does_not():
     assert out["wheels"][0] is True and out["wheels"][1] < 0.03
 
 
+def test_gains_between_whole_recursions_stay_close_and_the_plan_is_the_same():
+    """`gain_refresh`: between whole Riccati recursions (every 4th update) only the first stages
+    are recomputed. The QP does not see K, so the plans are bit for bit those of an MPC that runs
+    the whole recursion every update; the first gain differs by under 3 % (max-norm) in between and
+    not at all at a whole recursion. Off the knot grid (100 Hz updates) every recursion is whole."""
+    mpcs = {
+        r: ExpertPolicy(WheeledLeggedEnv("TrotForward"), mpc_config=MpcConfig(model="wheels", gain_refresh=r)).mpc
+        for r in (1, 4)
+    }
+    ref = mpcs[1].reference
+    rng = np.random.default_rng(3)
+    differences = []
+    for n in range(8):
+        t = 0.05 * n
+        k = ref.index(t)
+        points = (ref.wheel_centre[k] - mpcs[1].wheel_radius * ref.normal[k]).ravel()
+        x = np.r_[ref.base_pos[k], matrix_to_euler(ref.base_R[k]), ref.base_vel[k], ref.base_omega[k], points]
+        x += rng.normal(scale=0.01, size=NXW)
+        for mpc in mpcs.values():
+            assert mpc.update(t, x)
+        whole, partial = mpcs[1].plan, mpcs[4].plan
+        assert np.array_equal(whole.u, partial.u) and np.array_equal(whole.x, partial.x)
+        differences.append(np.abs(partial.K[0] - whole.K[0]).max() / np.abs(whole.K[0]).max())
+    assert differences[0] == 0.0 and differences[4] == 0.0
+    assert all(0.0 < differences[n] < 0.03 for n in (1, 2, 3, 5, 6, 7)), differences
+    fast = ExpertPolicy(WheeledLeggedEnv("TrotForward"), mpc_config=MpcConfig(model="wheels", update_rate_hz=100.0)).mpc
+    for n in range(3):
+        assert fast.update(0.01 * n, x)
+        assert fast._riccati[1] == 0  # a whole recursion each time
+
+
 def test_bad_model_and_state_are_rejected():
     with pytest.raises(ConfigError, match="valid"):
         MpcConfig(model="kinodynamic")
+    for bad in ({"gain_refresh": 0}, {"gain_stages": 0}, {"gain_refresh": 2.5}):
+        with pytest.raises(ConfigError, match="integer"):
+            MpcConfig(**bad)
     policy = ExpertPolicy(WheeledLeggedEnv("Drive"), mpc_config=MpcConfig(model="wheels"))
     with pytest.raises(ValueError, match="24"):
         policy.mpc.update(0.0, np.zeros(NX))
