@@ -2,13 +2,16 @@
 
 For TrotForward and Gap, the expert (TO -> IK -> MPC -> WBC in MuJoCo) runs with several MPC
 settings: knot counts N = 10 / 20 / 25 over the 1 s horizon at 20 Hz, N = 20 at 100 Hz, the
-optional torque limits, and the wheel-aware model (contact points as states,
-`MpcConfig.model`). Each row: MPC solve time (median, p99; the whole update: model
-linearization, QP update, OSQP, gains), OSQP iterations, QP size, tracking error (the shared
-metric), and the whole pipeline's real-time factor. Also draws the MPC's predicted base motion
+optional torque limits, the wheel-aware model (contact points as states, `MpcConfig.model`), and
+both models with the whole Riccati recursion at every update (`MpcConfig.gain_refresh` = 1; the
+default recomputes it whole every 4th update). Each row: MPC update time (median, p99; the whole
+update: reference, model linearization, QP update, OSQP, gains), OSQP iterations, QP size,
+tracking error (the shared metric), and the whole pipeline's real-time factor. Also draws the MPC's predicted base motion
 against the reference and the measured motion on the Gap (thesis Fig. 3.3).
 
-Targets (issue 5): MPC median <= 10 ms (aim 5 ms) on one core; the pipeline faster than real time.
+Targets: MPC median <= 10 ms (aim 5 ms) on one core, the pipeline faster than real time (issue 5);
+the wheel-aware model's median <= 5 ms and p99 <= 10 ms, the expert's closed loop >= 3x real
+time (issue 18).
 Writes ``results/mpc_benchmark.{json,md}`` and ``results/mpc/gap_predictions.png``.
 Run: ``python benchmarks/mpc_benchmark.py``.
 """
@@ -40,6 +43,8 @@ SETTINGS = {
     "N=20, 100 Hz": {"update_rate_hz": 100.0},
     "N=20, 20 Hz, torque limits": {"torque_limits": True},
     "N=20, 20 Hz, wheel-aware": {"model": "wheels"},
+    "N=20, 20 Hz, whole Riccati each update": {"gain_refresh": 1},
+    "N=20, 20 Hz, wheel-aware, whole Riccati each update": {"model": "wheels", "gain_refresh": 1},
 }
 
 

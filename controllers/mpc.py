@@ -51,9 +51,12 @@ this model does not re-plan them; the WBC tracks them and enforces rolling at 40
 **Solver**: one sparse QP per update, assembled from one object per cost and constraint
 (`controllers.mpc_terms`); OSQP with a fixed sparsity pattern (only values change), forces
 scaled by `F_SCALE` (100 N), warm-started from the previous solution *shifted in time*. The
-feedback gains K come from the Riccati recursion of the QP's own model and cost, with the forces of wheels in the air
-eliminated (K never commands force on a lifted wheel). A failed solve keeps the previous policy
-(it is indexed by absolute time, so it stays time-shifted) and is counted.
+feedback gains K come from the Riccati recursion of the QP's own model and cost, with the forces of wheels in
+the air eliminated (K never commands force on a lifted wheel); it covers the whole horizon every 4th
+update and its first 4 stages in between (`MpcConfig.gain_refresh`). A failed solve keeps the previous
+policy (it is indexed by absolute time, so it stays time-shifted) and is counted. A's pattern holds
+only the linearization's structural nonzeros, P only its upper triangle's nonzeros: OSQP factorizes
+every stored entry, zero or not.
 """
 
 from __future__ import annotations
