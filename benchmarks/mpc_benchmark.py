@@ -6,8 +6,8 @@ optional torque limits, the wheel-aware model (contact points as states, `MpcCon
 both models with the whole Riccati recursion at every update (`MpcConfig.gain_refresh` = 1; the
 default recomputes it whole every 4th update). Each row: MPC update time (median, p99; the whole
 update: reference, model linearization, QP update, OSQP, gains), OSQP iterations, QP size,
-tracking error (the shared metric), and the whole pipeline's real-time factor. Also draws the MPC's predicted base motion
-against the reference and the measured motion on the Gap (thesis Fig. 3.3).
+tracking error (the shared metric), and the whole pipeline's real-time factor. Also draws the MPC's
+predicted base motion against the reference and the measured motion on the Gap (thesis Fig. 3.3).
 
 Targets: MPC median <= 10 ms (aim 5 ms) on one core, the pipeline faster than real time (issue 5);
 the wheel-aware model's median <= 5 ms and p99 <= 10 ms, the expert's closed loop >= 3x real
