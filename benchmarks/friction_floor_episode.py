@@ -1,5 +1,5 @@
 """One episode that shows what the friction estimate's floor (`WbcConfig.friction_min`) is for:
-the benchmark's TrotForward ``hardware`` episode, seed 2 (true friction 1.17), tracked by the
+the benchmark's TrotForward ``hardware`` episode, seed 5 (true friction 0.52), tracked by the
 wheel-aware expert with the floor at 0.3 and at 0.5. Plots, against time, the friction the
 controllers use (margin x belief) and the base's distance to the goal (the success criterion's,
 `wl_envs.env`) with the reference's, and writes ``results/friction_floor_trot.png`` (not under
@@ -25,12 +25,14 @@ from controllers.mpc import MpcConfig
 from controllers.wbc import WbcConfig
 
 FLOORS = (0.3, 0.5)
+SEED = 5  # of seeds 0-10, the one where the floor at 0.3 leaves the robot off its goal (seed 2 before
+# the wheel-aware MPC's sparser model; `tests/controllers/test_friction_estimate.py` runs the same)
 
 
 def run(floor: float) -> dict:
     """Per control step: time [s], the friction used, the base's and the reference's distance to
     the goal [m]."""
-    task = Task("TrotForward", "expert_wheels", "to", "hardware", 2)
+    task = Task("TrotForward", "expert_wheels", "to", "hardware", SEED)
     env, _ = make_env(task)
     policy = ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"), wbc_config=WbcConfig(friction_min=floor))
     base = env.unwrapped
@@ -68,7 +70,8 @@ def main(argv=None) -> None:
     b.set_xlabel("time [s]")
     a.legend(fontsize=8)
     b.legend(fontsize=8)
-    a.set_title("TrotForward, hardware, seed 2 (true friction 1.17), wheel-aware expert", fontsize=9)
+    mu = make_env(Task("TrotForward", "expert_wheels", "to", "hardware", SEED))[1]["friction"]["mu"]
+    a.set_title(f"TrotForward, hardware, seed {SEED} (true friction {mu:.2f}), wheel-aware expert", fontsize=9)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()

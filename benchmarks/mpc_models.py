@@ -4,7 +4,7 @@ both against the WBC alone (`wbc_only`).
 
 Reads ``results/episodes.parquet`` (the table's own episodes: same seeds, draws and starts for
 every controller) and writes ``results/mpc_models.{md,csv}``: per reference quality and condition,
-each controller's survival over the 7 scenarios; per cell, the paired difference
+each controller's survival over the scenarios; per cell, the paired difference
 ``expert_wheels - expert`` of the tracking error (mean and 95 % bootstrap interval over seeds,
 `baselines.bench.stats`); and per condition, in how many scenarios each MPC model is better /
 worse than the WBC alone, paired, with the interval excluding zero.
@@ -43,7 +43,7 @@ def summarize(df: pd.DataFrame) -> tuple[pd.DataFrame, str]:
     lines = [
         "# MPC models on the table: rigid body (`expert`) vs wheel-aware (`expert_wheels`)",
         "",
-        "From `results/episodes.parquet` (`benchmarks/mpc_models.py`). Survival over the 7 scenarios, "
+        "From `results/episodes.parquet` (`benchmarks/mpc_models.py`). Survival over the table's scenarios, "
         "and in how many scenarios each model's error is lower / higher than the WBC alone's, paired by "
         "seed, the 95 % bootstrap interval excluding zero.",
         "",
