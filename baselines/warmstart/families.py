@@ -69,6 +69,7 @@ FAMILIES: dict[str, Family] = {
     for f in (
         Family("drive", "Drive", ((1.2, 2.6), (-0.5, 0.5), (-0.6, 0.6))),
         Family("trot", "TrotForward", ((0.8, 1.5), (-0.6, 0.6), (-0.9, 0.9))),
+        Family("pace", "PaceForward", ((0.8, 1.5), (-0.3, 0.3), (-0.5, 0.5))),
     )
 }
 

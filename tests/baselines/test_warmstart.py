@@ -40,6 +40,7 @@ def test_splits_and_families():
     assert family_of(SCENARIOS["TrotForward"]) is FAMILIES["trot"]
     assert family_of(SCENARIOS["TrotCurve"]) is FAMILIES["trot"]
     assert family_of(SCENARIOS["Drive"]) is FAMILIES["drive"]
+    assert family_of(SCENARIOS["PaceForward"]) is FAMILIES["pace"]
     assert family_of(SCENARIOS["Gap"]) is None
 
 
@@ -97,7 +98,7 @@ def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
     assert all(np.array_equal(a, b) for a, b in zip(near, (train.w[1], train.lam_g[1], train.lam_x[1]), strict=True))
 
 
-@pytest.mark.parametrize("name", ["drive", "trot"])
+@pytest.mark.parametrize("name", sorted(FAMILIES))
 def test_the_shipped_checkpoints_fit_todays_nlp_and_start_the_planner(name):
     """A shipped checkpoint predicts a decision vector and multipliers of its family's NLP as it is
     built today (a change to the TO's rows or variables makes the checkpoints stale: retrain them,
