@@ -249,6 +249,17 @@ class MpcStats:
     last_status: str = ""
 
 
+@dataclass
+class _Recursion:
+    """The last whole Riccati recursion (`MpcConfig.gain_refresh`): its update time [s], the
+    updates since that reused it, the cost-to-go at each knot (N+1), and its gains (N, nu, nx)."""
+
+    t: float
+    since: int
+    to_go: list
+    K: np.ndarray
+
+
 def state_difference(x: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
     """x - x_ref with the angle differences wrapped to [-pi, pi)."""
     d = x - x_ref
@@ -486,7 +497,7 @@ class FeedbackMpc:
         self._z = None
         self.stats = MpcStats()
         self._solver = None
-        self._riccati = None  # the last whole recursion: (t, updates since, cost-to-go (N+1), K)
+        self._riccati: _Recursion | None = None
 
     # -- one update ----------------------------------------------------------------------------
     def _reference_at(self, times: np.ndarray):
@@ -646,14 +657,14 @@ class FeedbackMpc:
         cfg, N = self.config, self.N
         K = np.zeros((N, self.n_inputs, self.nx))
         stages, last = N, self._riccati
-        if last is not None and last[1] + 1 < cfg.gain_refresh:
-            shift = (t - last[0]) / cfg.knot_dt
+        if last is not None and last.since + 1 < cfg.gain_refresh:
+            shift = (t - last.t) / cfg.knot_dt
             j = round(shift)
             if j >= 1 and abs(shift - j) < 1e-6 and cfg.gain_stages + j <= N:
                 stages = cfg.gain_stages
-                S = last[2][stages + j]
+                S = last.to_go[stages + j]
                 held = np.minimum(np.arange(stages, N) + j, N - 1)
-                K[stages:] = last[3][held]
+                K[stages:] = last.K[held]
         if stages == N:
             S = cfg.w_terminal * self._Q
             to_go = [None] * N + [S]
@@ -680,9 +691,9 @@ class FeedbackMpc:
             if stages == N:
                 to_go[k] = S
         if stages == N:
-            self._riccati = (t, 0, to_go, K)
+            self._riccati = _Recursion(t, 0, to_go, K)
         else:
-            self._riccati = (last[0], last[1] + 1, last[2], last[3])
+            last.since += 1
         return K
 
     # -- measured state ------------------------------------------------------------------------

@@ -149,7 +149,7 @@ def test_gains_between_whole_recursions_stay_close_and_the_plan_is_the_same():
     fast = ExpertPolicy(WheeledLeggedEnv("TrotForward"), mpc_config=MpcConfig(model="wheels", update_rate_hz=100.0)).mpc
     for n in range(3):
         assert fast.update(0.01 * n, x)
-        assert fast._riccati[1] == 0  # a whole recursion each time
+        assert fast._riccati.since == 0 and fast._riccati.t == 0.01 * n  # a whole recursion each time
 
 
 def test_bad_model_and_state_are_rejected():
