@@ -75,6 +75,8 @@ class FrictionEstimate:
         window_s: the slip measurement's window [s].
         slip_time_s: how long a wheel must be over `slip_speed_m_s` to count as slipping [s].
         refractory_s: the shortest time between two decreases [s].
+        min_load_n: with loads given to `update`, a wheel's slip counts only while the wheel has
+            carried at least this [N] for the whole window (`controllers.contact_force`).
     """
 
     def __init__(
@@ -90,6 +92,7 @@ class FrictionEstimate:
         window_s: float = 0.1,
         slip_time_s: float = 0.05,
         refractory_s: float = 0.1,
+        min_load_n: float = 0.0,
     ):
         if not (0 < margin <= 1 and 0 < decrease <= 1 and 0 < mu_min and told > 0 and dt > 0):
             raise ConfigError(
@@ -107,6 +110,7 @@ class FrictionEstimate:
         self.window = max(1, round(window_s / dt))
         self.persistence = max(1, round(slip_time_s / dt))
         self.refractory = round(refractory_s / dt)
+        self.min_load = float(min_load_n)
         self.reset()
 
     def reset(self) -> None:
@@ -118,6 +122,7 @@ class FrictionEstimate:
         self._spin: deque = deque(maxlen=self.window)
         self._spin_sum = 0.0  # the sum of the window's spin rates
         self._held: np.ndarray | None = None  # per wheel, ticks in contact on end
+        self._loaded: np.ndarray | None = None  # per wheel, ticks in contact and loaded on end
         self._since = self.refractory  # ticks since the last decrease
         self._slipping = 0  # consecutive ticks with a wheel over the slip speed
 
@@ -148,10 +153,13 @@ class FrictionEstimate:
         contact: np.ndarray,
         contact_J: np.ndarray,
         normal: np.ndarray,
+        load: np.ndarray | None = None,
     ) -> bool:
         """One tick: the estimated configuration `q`, the measured wheel spin rates [rad/s], the
-        contact state, the contact Jacobian (3n, nv) and the terrain normals (n, 3). True when
-        the belief was lowered."""
+        contact state, the contact Jacobian (3n, nv), the terrain normals (n, 3) and, if known,
+        each wheel's load [N] (a wheel's slip then counts only after a whole window in contact
+        with at least `min_load_n`; `slip_speed_max` stays the largest over every wheel in
+        contact). True when the belief was lowered."""
         self._q.append(np.array(q, copy=True))
         if len(self._spin) == self.window:
             self._spin_sum = self._spin_sum - self._spin[0]
@@ -160,11 +168,16 @@ class FrictionEstimate:
         self._spin_sum = self._spin_sum + spin
         contact = np.asarray(contact, bool)
         self._held = np.where(contact, (0 if self._held is None else self._held) + 1, 0)
+        if load is not None:
+            loaded = contact & (np.asarray(load) >= self.min_load)
+            self._loaded = np.where(loaded, (0 if self._loaded is None else self._loaded) + 1, 0)
         self._since += 1
         speeds = self.slip_speeds(q, contact_J, normal)
         if np.any(np.isfinite(speeds)):
             self.slip_speed_max = max(self.slip_speed_max, float(np.nanmax(speeds)))
         over = speeds > self.slip_speed
+        if load is not None:
+            over &= self._loaded > self.window
         self._slipping = self._slipping + 1 if np.any(over) else 0
         if self._slipping >= self.persistence and self._since >= self.refractory and self.believed > self.mu_min:
             self.believed = max(self.mu_min, self.decrease * self.believed)

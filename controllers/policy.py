@@ -15,12 +15,14 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from controllers.contact_force import ContactForceObserver
 from controllers.friction_estimate import FrictionEstimate
 from controllers.reference import ControlReference
 from controllers.wbc import WbcConfig, WbcTarget, WholeBodyController
 from planners.ik import solve_ik
 from wl_envs.errors import ConfigError
 from wl_envs.robot.control_model import ControlModel
+from wl_envs.robot.params import JOINTS_PER_LEG, LEGS
 from wl_envs.trajectory import Trajectory
 
 
@@ -85,8 +87,24 @@ class WbcPolicy:
                 self.wbc.v_wheel,
                 margin=cfg.friction_margin,
                 mu_min=cfg.friction_min,
+                min_load_n=cfg.slip_min_load_n,
             )
             if cfg.friction_adaptation
+            else None
+        )
+        # which wheels carry load, for the slip detector: from the torques this policy commands
+        # (a policy whose torques are not the ones applied, e.g. the pd teacher's expert, sets it
+        # to None and the detector goes by the schedule alone)
+        v_joint, per_leg = self.wbc.v_joint, len(JOINTS_PER_LEG)
+        self.contact_force = (
+            ContactForceObserver(
+                self.robot.model,
+                base.control_dt,
+                v_joint,
+                [v_joint[per_leg * i : per_leg * (i + 1)] for i in range(len(LEGS))],
+                cfg.load_observer_s,
+            )
+            if cfg.friction_adaptation and cfg.slip_min_load_n > 0
             else None
         )
         self.reset()
@@ -97,6 +115,9 @@ class WbcPolicy:
         if self.friction_estimate is not None:
             self.friction_estimate.reset()
             self.set_friction(self.friction_estimate.used)
+        if self.contact_force is not None:
+            self.contact_force.reset()
+        self._commanded = np.zeros(len(self.wbc.v_joint))  # the last tick's torques [N m]
         self._in_flight: list[np.ndarray] = []  # qdd the WBC expected of its last commands
         self._solve_times: list[float] = []
         self._tick_times: list[float] = []
@@ -115,14 +136,19 @@ class WbcPolicy:
         idx = env.index
         q = self.robot.q_from_mujoco(qpos, idx.qpos_joint, idx.qpos_root)
         v = self.robot.v_from_mujoco(qpos, qvel, idx.qvel_joint, idx.qpos_root, idx.qvel_root)
-        measured_q, wheel_spin = q, v[self.wbc.v_wheel]
+        measured_q, measured_v = q, v
         if self.lookahead:
             k, q, v = self._predict(k, q, v)
         out = self.wbc.compute(q, v, self.target(k, q, v))
         est, state = self.friction_estimate, self.wbc.last_state
         if est is not None and state is not None:
-            if est.update(measured_q, wheel_spin, out.contact, state.contact_J, state.normal):
+            load = None
+            if self.contact_force is not None:
+                load = self.contact_force.update(measured_q, measured_v, self._commanded, state.contact_J, state.normal)
+            wheel_spin = measured_v[self.wbc.v_wheel]
+            if est.update(measured_q, wheel_spin, out.contact, state.contact_J, state.normal, load):
                 self.set_friction(est.used)
+        self._commanded = out.tau
         if self.lookahead:
             self._in_flight.append(out.qdd if out.qdd is not None else np.zeros(self.robot.model.nv))
             del self._in_flight[: -self.lookahead]

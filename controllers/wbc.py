@@ -96,6 +96,10 @@ class WbcConfig:
             (`ControlModel.friction`) and falls when a stance wheel slips
             (`controllers.friction_estimate`); False: the told friction, no margin.
         friction_min: the lowest friction the policy comes to believe (before the margin).
+        slip_min_load_n: a wheel the schedule has down counts as on the ground for the slip
+            detector only while its load, estimated from the commanded torques and the measured
+            motion (`controllers.contact_force`), is at least this [N]; 0: the schedule alone.
+        load_observer_s: that estimate's time constant [s].
         torque_decay: factor applied to the last good torques on each failed tick.
         solver: one of `controllers.qp.QP_SOLVERS`.
     """
@@ -126,6 +130,8 @@ class WbcConfig:
     friction_adaptation: bool = True
     friction_margin: float = 0.8
     friction_min: float = 0.5
+    slip_min_load_n: float = 40.0
+    load_observer_s: float = 0.02
     torque_decay: float = 0.9
     solver: str = "daqp"
 

@@ -76,6 +76,9 @@ class PdTeacher:
         self.env, self.anchor_s, self.anchor = base, float(anchor_s), anchor
         self.twin = WheeledLeggedEnv(**(base._init_kwargs | {"action_mode": "torque", "render_mode": None}))
         self.expert = (expert_factory or ExpertPolicy)(self.twin)
+        # the torques applied are the pd law's, not the expert's, and it is called every 20 ms:
+        # its slip detector goes by the contact schedule alone
+        self.expert.contact_force = None
         self.gains = base._init_kwargs["pd_gains"] or PdGains()
         self.wheel_lead_s = wheel_lead(self.gains, base.control_dt) if wheel_lead_s is None else float(wheel_lead_s)
         self.wheel = np.isin(np.arange(16), WHEEL_JOINT_SLOTS)
