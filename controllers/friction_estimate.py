@@ -36,6 +36,19 @@ as a real slip on low friction (0.63 m/s median on PaceForward at friction 0.5).
 slipping when a wheel that has been in contact for the whole window exceeds `slip_speed_m_s`
 for `slip_time_s` on end.
 
+**Load.** A wheel's slip counts only once it has been in contact and carried at least
+`min_load_n` (40 N; the robot weighs 490 N) for the whole window, its load estimated from the
+commanded torques and the measured motion (`controllers.contact_force`). The schedule alone
+took airborne wheels for slipping ones: in the table's 167 ``hardware`` episodes where the
+wheel-aware expert had lowered its friction, the wheels over the threshold at the decreases
+were, in MuJoCo, unloaded for up to all of the ticks that counted (exploratory), and the trot
+bounced. Counting loaded wheels only, those episodes see 0.62 decreases each instead of 1.59;
+their survival is unchanged (128 against 127 of 167): the remaining false slips come from the
+load estimate, which reads commanded torques, not delivered ones, and in a 62 ms flight phase
+under ``hardware`` read 200-550 N on two wheels that carried nothing (SlopeTrot, relaxed,
+seed 1, exploratory). On ``low_friction`` (true 0.5) the decreases fall from 1.22 to 1.09 per
+episode and 69 of the 70 episodes that had slipped still succeed (70 before).
+
 The defaults were chosen on measurements (expert, friction adaptation off, largest speed over
 the wheels per tick): under the ``hardware`` condition's estimate on grippy ground (friction
 1.07) the 0.1 s window's speed stays below 0.36 m/s (0.05 s window: up to 0.57 m/s, 0.8 in 11

@@ -56,24 +56,32 @@ def test_bad_settings_are_refused(bad):
         FrictionEstimate(0.8, 0.0025, None, [], **bad)
 
 
-def test_the_floor_lets_a_bouncing_trot_stop_at_its_goal():
-    # the table's TrotForward hardware episode, seed 5 (true friction 0.52): the bouncing trot's
-    # airborne wheels read as slips; with the belief's floor at 0.3 the forces stay within 0.24 of
-    # the normal force, the robot cannot brake and ends off its goal without falling (seed 2 did
-    # with the MPC before its sparser wheel model; of seeds 0-10 only seed 5 does now)
+def test_a_bouncing_trot_stops_at_its_goal_once_only_loaded_wheels_count():
+    # the table's TrotForward hardware episode, seed 5 (true friction 0.52). By the contact
+    # schedule alone (``slip_min_load_n=0``) the bouncing trot's airborne wheels read as slips:
+    # with the belief's floor at 0.3 the forces end within 0.24 of the normal force and the robot,
+    # unable to brake, ends off its goal; the floor at 0.5 let it stop. Counting a wheel's slip
+    # only while the wheel carries load (`controllers.contact_force`), one slip is seen (0.64 ->
+    # 0.448, below the true 0.52) and the robot stops at its goal whatever the floor.
     from baselines.bench.episode import Task, make_env
     from controllers.expert import ExpertPolicy
     from controllers.mpc import MpcConfig
 
     ends = {}
+    for gate in (0.0, 40.0):
+        for floor in (0.3, 0.5):
+            task = Task("TrotForward", "expert_wheels", "to", "hardware", 5)
+            env, params = make_env(task)
+            assert params["friction"]["mu"] > 0.5
+            config = WbcConfig(friction_min=floor, slip_min_load_n=gate)
+            policy = ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"), wbc_config=config)
+            _, _, info = rollout(env, policy, seed=task.env_seed)
+            ends[gate, floor] = info, policy.info()
+    (info, out) = ends[0.0, 0.3]
+    assert out["friction_slips"] >= 2 and out["friction_used"] == pytest.approx(0.8 * 0.3)
+    assert not info["fell"] and not info["is_success"]
+    assert ends[0.0, 0.5][0]["is_success"]
     for floor in (0.3, 0.5):
-        task = Task("TrotForward", "expert_wheels", "to", "hardware", 5)
-        env, params = make_env(task)
-        assert params["friction"]["mu"] > 0.5
-        policy = ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"), wbc_config=WbcConfig(friction_min=floor))
-        _, _, info = rollout(env, policy, seed=task.env_seed)
-        out = policy.info()
-        assert out["friction_slips"] >= 2 and out["friction_used"] == pytest.approx(0.8 * floor)
-        ends[floor] = info
-    assert not ends[0.3]["fell"] and not ends[0.3]["is_success"]
-    assert ends[0.5]["is_success"]
+        info, out = ends[40.0, floor]
+        assert info["is_success"] and out["friction_slips"] == 1
+        assert out["friction_used"] == pytest.approx(0.8 * 0.8 * 0.7)
