@@ -58,7 +58,8 @@ class ContactForceObserver:
         self.model, self.data = model, model.createData()
         self.dt, self.gain = float(dt), 1.0 / float(time_constant_s)
         self.v_joint = np.asarray(v_joint)
-        self.leg_v = [np.asarray(ix) for ix in leg_v]
+        self.leg_v = np.asarray(leg_v)  # (n, joints of a leg)
+        self._rows = 3 * np.arange(len(self.leg_v))[:, None] + np.arange(3)  # each wheel's rows of J_c
         self.damping = np.asarray(model.damping).copy()
         self._lower = np.tril_indices(model.nv, -1)
         self.reset()
@@ -77,7 +78,7 @@ class ContactForceObserver:
         (`v_joint` order), the contact Jacobian (3n, nv) and the terrain normals (n, 3).
         Returns the loads (n,) [N]."""
         m, d = self.model, self.data
-        M = pin.crba(m, d, q).copy()  # upper triangle
+        M = pin.crba(m, d, q)  # pinocchio 4 fills both triangles, older versions the upper one
         M[self._lower] = M.T[self._lower]
         p = M @ v
         if self._p0 is None:
@@ -89,8 +90,9 @@ class ContactForceObserver:
         C = pin.computeCoriolisMatrix(m, d, q, v)
         g = pin.computeGeneralizedGravity(m, d, q)
         self._rate = C.T @ v - g - self.damping * v
-        for i, ix in enumerate(self.leg_v):
-            Jt = contact_J[3 * i : 3 * i + 3, ix].T  # (joints of the leg, 3)
-            self.forces[i] = np.linalg.lstsq(Jt, self.residual[ix], rcond=None)[0]
+        # per leg, the least-squares force of J^T f = r (normal equations, 3 x 3 each)
+        J = contact_J[self._rows[:, :, None], self.leg_v[:, None, :]]  # (n, 3, joints)
+        r = self.residual[self.leg_v][..., None]  # (n, joints, 1)
+        self.forces = np.linalg.solve(J @ J.transpose(0, 2, 1), J @ r)[..., 0]
         self.loads = np.sum(self.forces * normal, axis=1)
         return self.loads
