@@ -70,6 +70,7 @@ FAMILIES: dict[str, Family] = {
         Family("drive", "Drive", ((1.2, 2.6), (-0.5, 0.5), (-0.6, 0.6))),
         Family("trot", "TrotForward", ((0.8, 1.5), (-0.6, 0.6), (-0.9, 0.9))),
         Family("pace", "PaceForward", ((0.8, 1.5), (-0.3, 0.3), (-0.5, 0.5))),
+        Family("walk", "OverlapWalkCurve", ((0.8, 1.2), (0.2, 0.6), (0.4, 0.8))),
     )
 }
 

@@ -41,6 +41,7 @@ def test_splits_and_families():
     assert family_of(SCENARIOS["TrotCurve"]) is FAMILIES["trot"]
     assert family_of(SCENARIOS["Drive"]) is FAMILIES["drive"]
     assert family_of(SCENARIOS["PaceForward"]) is FAMILIES["pace"]
+    assert family_of(SCENARIOS["OverlapWalkCurve"]) is FAMILIES["walk"]
     assert family_of(SCENARIOS["Gap"]) is None
 
 
