@@ -3,7 +3,7 @@
 
 Per (controller, condition): episodes, success before and after, detected slips per episode
 before and after (`controllers.friction_estimate`), and the error after minus before [mm] where
-both succeed, mean and 95 % bootstrap interval (`scipy.stats.bootstrap`), over the episodes that
+both succeed, mean and 95 % bootstrap interval (`baselines.bench.stats.mean_ci`, the table's), over the episodes that
 changed and the others alike (an unchanged episode contributes a zero). Writes
 ``<out>/table_change.{json,md}``.
 
@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from baselines.bench.stats import mean_ci
 from wl_envs.files import atomic_write
 
 KEY = ["scenario", "controller", "reference", "condition", "seed"]
@@ -36,15 +37,6 @@ def table_at(revision: str) -> pd.DataFrame:
     return pd.read_parquet(io.BytesIO(blob))
 
 
-def _ci(x: np.ndarray) -> tuple[float, float]:
-    if len(x) < 2 or np.ptp(x) == 0:
-        return float(np.mean(x)), float(np.mean(x))
-    from scipy.stats import bootstrap
-
-    res = bootstrap((x,), np.mean, confidence_level=0.95, n_resamples=2000, random_state=0)
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
 def compare(before: pd.DataFrame, after: pd.DataFrame, controllers: list[str]) -> list[dict]:
     both = before.merge(after, on=KEY, suffixes=("_a", "_b"))
     both = both[both.controller.isin(controllers)]
@@ -52,7 +44,7 @@ def compare(before: pd.DataFrame, after: pd.DataFrame, controllers: list[str]) -
     for (ctrl, cond), g in both.groupby(["controller", "condition"], sort=True):
         ok = g[g.success_a & g.success_b]
         diff = (ok.tracking_error_m_b - ok.tracking_error_m_a).to_numpy() * 1e3
-        low, high = _ci(diff) if len(diff) else (float("nan"), float("nan"))
+        est = mean_ci(diff)
         changed = ~np.isclose(g.tracking_error_m_a, g.tracking_error_m_b, rtol=0, atol=0, equal_nan=True)
         rows.append(
             {
@@ -64,9 +56,9 @@ def compare(before: pd.DataFrame, after: pd.DataFrame, controllers: list[str]) -
                 "success_after": float(g.success_b.mean()),
                 "slips_before": float(g.friction_slips_a.fillna(0).mean()),
                 "slips_after": float(g.friction_slips_b.fillna(0).mean()),
-                "paired_n": len(diff),
-                "error_diff_mm": float(diff.mean()) if len(diff) else float("nan"),
-                "error_diff_ci_mm": [low, high],
+                "paired_n": est.n,
+                "error_diff_mm": est.mean,
+                "error_diff_ci_mm": [est.low, est.high],
             }
         )
     return rows
