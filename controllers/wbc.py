@@ -139,6 +139,11 @@ class WbcConfig:
         for name in ("f_max", "w_base", "w_reg"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"WbcConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if not (self.slip_min_load_n >= 0 and self.load_observer_s > 0):
+            raise ConfigError(
+                "WbcConfig needs slip_min_load_n >= 0 (0: the contact schedule alone) and load_observer_s > 0, "
+                f"got {self.slip_min_load_n!r} and {self.load_observer_s!r}"
+            )
 
 
 @dataclass

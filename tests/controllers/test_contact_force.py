@@ -10,6 +10,7 @@ import wl_envs
 from baselines.wbc_only import WbcOnlyPolicy
 from controllers.contact_force import ContactForceObserver
 from controllers.friction_estimate import FrictionEstimate
+from controllers.wbc import WbcConfig
 from wl_envs.errors import ConfigError
 from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.params import default_robot_params
@@ -82,3 +83,6 @@ def test_bad_settings_are_refused():
     model = ControlModel(default_robot_params(), 0.8).pin_robot().model
     with pytest.raises(ConfigError, match="time_constant_s >= dt"):
         ContactForceObserver(model, 0.0025, [], [], time_constant_s=0.001)
+    for bad in ({"slip_min_load_n": -1.0}, {"load_observer_s": 0.0}, {"slip_min_load_n": float("nan")}):
+        with pytest.raises(ConfigError, match="slip_min_load_n >= 0"):
+            WbcConfig(**bad)
