@@ -46,8 +46,10 @@ bounced. Counting loaded wheels only, those episodes see 0.62 decreases each ins
 their survival is unchanged (128 against 127 of 167): the remaining false slips come from the
 load estimate, which reads commanded torques, not delivered ones, and in a 62 ms flight phase
 under ``hardware`` read 200-550 N on two wheels that carried nothing (SlopeTrot, relaxed,
-seed 1, exploratory). On ``low_friction`` (true 0.5) the decreases fall from 1.22 to 1.09 per
-episode and 69 of the 70 episodes that had slipped still succeed (70 before).
+seed 1, exploratory). On ``low_friction`` (true 0.5), in the 70 episodes of the expert, the
+wheel-aware expert and the WBC alone that had slipped, the decreases fall from 1.22-1.32 to
+0.92-1.09 per episode and 69 still succeed (70 before); over the whole table see
+``results/table_change.md``.
 
 The defaults were chosen on measurements (expert, friction adaptation off, largest speed over
 the wheels per tick): under the ``hardware`` condition's estimate on grippy ground (friction
