@@ -6,10 +6,10 @@ ground. The contact schedule says which *should* be. Under the benchmark's ``har
 condition a trot bounces and the ground is not where it was planned: a wheel the schedule has
 down is in the air for tens of milliseconds, its leg swings and the wheel spins freely, and the
 kinematic slip measure reads metres per second on a wheel that is not touching anything
-(*exploratory*, against MuJoCo's contacts: 40 of the wheel-aware expert's 41 failed ``hardware``
-episodes had lowered the friction they assume to the floor, most of them on ground with a
-friction of 0.65-1.19; at the decreases, the wheels over the slip threshold were unloaded in
-MuJoCo for up to 100 % of the ticks that counted).
+(in the table before this observer, 38 of the wheel-aware expert's 40 failed ``hardware``
+episodes had lowered the friction they assume to the floor, 29 of them on ground with a friction
+of 0.65-1.19; *exploratory*, against MuJoCo's contacts: at the decreases, the wheels over the
+slip threshold were unloaded for up to all of the ticks that counted).
 
 The observer is the one of De Luca and Mattone (ICRA 2003), used for contact detection on
 legged robots (Bledt et al., "Contact model fusion for event-based locomotion in unstructured
