@@ -33,7 +33,10 @@ def _rejected(argv, capsys) -> str:
         (["generate", "--workers", "0"], "argument --workers: must be an integer >= 1, got '0'"),
         (["train", "--epochs", "0"], "argument --epochs: must be an integer >= 1, got '0'"),
         (["train", "--components", "-1"], "argument --components: must be an integer >= 0, got '-1'"),
-        (["eval", "--family", "walk"], "argument --family: unknown family 'walk'; valid families are: drive, trot"),
+        (
+            ["eval", "--family", "gallop"],
+            "argument --family: unknown family 'gallop'; valid families are: drive, trot, pace, walk",
+        ),
         (
             ["eval", "--data", "/nonexistent"],  # was KeyError: 'family' after an empty evaluation
             "wl-warmstart eval: error: argument --data: no dataset folder '/nonexistent'; "
