@@ -140,6 +140,19 @@ class MpcConfig:
             recursion's by 0.2 % median, 1.4 % at most (relative, max-norm). Updates off the knot
             grid (a rate other than one knot per update) always run the whole recursion.
         gain_stages: the stages recomputed between whole recursions (>= 1).
+        air_rows: how the QP holds a lifted wheel's force at zero (`ForceCones`): rows whose
+            coefficients change with the contact (True) or whose bounds do (False). None (the
+            default): True for the wheel-aware model, False for the rigid body. Both are the same
+            feasible set; the coefficients spare OSQP a second factorization per update
+            (`benchmarks/mpc_speedup.py`). The rigid body keeps the bounds because its table rows
+            (2,000 episodes) were measured with them.
+        prepare_at_reset: OSQP is set up at `reset` (on the QP at the reference's state at t = 0)
+            rather than in the first update, which then only updates the values, and the first
+            update's solve starts from the reference (its states, forces and rolling speeds)
+            instead of zero. The setup (3 ms: scaling, the factorization's ordering) is work a
+            robot does before it starts; the start from zero took OSQP 80 iterations on the Gap.
+            None (the default): True for the wheel-aware model, False for the rigid body (as
+            ``air_rows``: set up on other values, OSQP's first solve differs in the tenth digit).
     """
 
     horizon_s: float = 1.0
@@ -165,6 +178,8 @@ class MpcConfig:
     track_rolling: bool = True
     gain_refresh: int = 4
     gain_stages: int = 4
+    air_rows: bool | None = None
+    prepare_at_reset: bool | None = None
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -177,6 +192,9 @@ class MpcConfig:
             raise ConfigError(f"gain_refresh must be an integer >= 1, got {self.gain_refresh!r}")
         if not isinstance(self.gain_stages, int) or self.gain_stages < 1:
             raise ConfigError(f"gain_stages must be an integer >= 1, got {self.gain_stages!r}")
+        for name in ("air_rows", "prepare_at_reset"):
+            if getattr(self, name) not in (None, True, False):
+                raise ConfigError(f"{name} must be None, True or False, got {getattr(self, name)!r}")
 
     @property
     def n_knots(self) -> int:
@@ -425,6 +443,8 @@ class FeedbackMpc:
         # OSQP's factorization)
         self._structure = tuple(np.array(ca.DM(step.sparsity_out(i), 1)) != 0 for i in (1, 2))
         self.qp = self._build_qp(robot)
+        self._euler = (None, None)
+        self._prepare_at_reset = self.wheels if cfg.prepare_at_reset is None else cfg.prepare_at_reset
         self.reset()
 
     def _build_qp(self, robot: PinRobot) -> SparseQpAssembler:
@@ -444,7 +464,10 @@ class FeedbackMpc:
         if self.wheels:
             costs.append(RollingTracking(cfg.w_rolling, NS))
             inputs = (("u", NU), ("s", NS))
-        cones = self.cones = ForceCones(N, len(LEGS), self.control_model.friction, cfg.f_max / F_SCALE, FRICTION_FACETS)
+        air_rows = self.wheels if cfg.air_rows is None else cfg.air_rows
+        cones = self.cones = ForceCones(
+            N, len(LEGS), self.control_model.friction, cfg.f_max / F_SCALE, FRICTION_FACETS, air_rows
+        )
         constraints = [SrbDynamics(N, nx, self.n_inputs, inputs, self._structure), cones]
         if cfg.torque_limits:
             torque_map, torque_offset = _leg_torque_maps(robot, self.reference)
@@ -498,12 +521,18 @@ class FeedbackMpc:
         self.stats = MpcStats()
         self._solver = None
         self._riccati: _Recursion | None = None
+        if self._prepare_at_reset:  # on the QP of the reference's own state at t = 0, not timed
+            x_ref = self._reference_at(np.zeros(1))[1][0]
+            self._setup_solver(*self.qp.assemble(self._step(0.0, x_ref, False)))
+            self._model = None
 
     # -- one update ----------------------------------------------------------------------------
     def _reference_at(self, times: np.ndarray):
         ref = self.reference
         idx = ref.indices(times)
-        euler = matrix_to_euler(ref.base_R[idx])
+        if self._euler[0] is not ref:  # the reference's attitudes as Euler angles, once per reference
+            self._euler = (ref, matrix_to_euler(ref.base_R))
+        euler = self._euler[1][idx]
         euler[:, 2] = np.unwrap(euler[:, 2])
         x = np.concatenate([ref.base_pos[idx], euler, ref.base_vel[idx], ref.base_omega[idx]], axis=1)
         contact_pt = ref.wheel_centre[idx] - self.wheel_radius * ref.normal[idx]
@@ -604,39 +633,49 @@ class FeedbackMpc:
                 args = (x_lin.T, u_lin.T, contact_pts[:N].reshape(N, NU).T)
             F, A_all, B_all = self._linearize(*args)
             self._model = (t, x_lin, u_lin, F, A_all, B_all)
-        for k in range(N):
-            Phi = A_all[:, k * nx : (k + 1) * nx]
-            G = B_all[:, k * nu : (k + 1) * nu]
-            step.models.append((Phi, G, F[:, k] - Phi @ x_lin[k] - G @ u_lin[k]))
+        Phi = A_all.reshape(nx, N, nx).transpose(1, 0, 2)  # (N, nx, nx): interval k's
+        G = B_all.reshape(nx, N, nu).transpose(1, 0, 2)
+        c = F.T - (Phi @ x_lin[:, :, None])[..., 0] - (G @ u_lin[:, :, None])[..., 0]
+        step.models = list(zip(Phi, G, c, strict=True))
         return step
 
     def _solve(self, t: float, step: MpcStep):
-        """One OSQP solve of the update's QP (set up on the first update, values updated in
-        place after), warm-started from the previous plan shifted in time."""
-        cfg = self.config
+        """One OSQP solve of the update's QP (set up on the first update unless at `reset`,
+        values updated in place after), warm-started from the previous plan shifted in time."""
         q, Ax, lower, upper = self.qp.assemble(step)
         if self._solver is None:
-            self._solver = osqp.OSQP()
-            self._solver.setup(
-                self.qp.P,
-                q,
-                self.qp.matrix(Ax),
-                lower,
-                upper,
-                verbose=False,
-                eps_abs=cfg.eps,
-                eps_rel=cfg.eps,
-                polishing=cfg.polish,
-                max_iter=cfg.max_iter,
-                warm_starting=True,
-                check_termination=10,
-            )
+            self._setup_solver(q, Ax, lower, upper)
         else:
             self._solver.update(q=q, l=lower, u=upper, Ax=Ax)
         if self._z is not None and self.plan is not None:
             guess = step.guess if step.guess is not None else self._shifted_guess(t)
             self._solver.warm_start(x=guess, y=None)
+        elif self._prepare_at_reset:  # the first update: from the reference
+            parts = [step.x_ref[1:].reshape(-1), step.u_ref.reshape(-1)]
+            if self.wheels:
+                parts.append(step.s_ref.reshape(-1))
+            self._solver.warm_start(x=np.concatenate(parts), y=np.zeros(self.n_rows))
         return self._solver.solve(raise_error=False)
+
+    def _setup_solver(self, q: np.ndarray, Ax: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+        """OSQP set up on the QP's fixed pattern with these values (its scaling and its
+        factorization's ordering are computed here)."""
+        cfg = self.config
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            self.qp.P,
+            q,
+            self.qp.matrix(Ax),
+            lower,
+            upper,
+            verbose=False,
+            eps_abs=cfg.eps,
+            eps_rel=cfg.eps,
+            polishing=cfg.polish,
+            max_iter=cfg.max_iter,
+            warm_starting=True,
+            check_termination=10,
+        )
 
     def _shifted_guess(self, t: float) -> np.ndarray:
         """The previous plan, shifted to the new knot times (held past its end)."""

@@ -200,51 +200,74 @@ class SrbDynamics:
         return np.concatenate(rows), np.concatenate(cols)
 
     def values(self, step: MpcStep) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        nx, parts = self.nx, []
-        rhs = np.empty(self.n_rows)
-        for k, (Phi, G, c) in enumerate(step.models):
-            parts.append(np.ones(nx))
-            if k > 0:
-                parts.append(-Phi.reshape(-1) if self._dense else -Phi[self._phi])
-                rhs[k * nx : (k + 1) * nx] = c
-            else:
-                rhs[0:nx] = c + Phi @ step.x0
-            parts.append(-G.reshape(-1) if self._dense else -G[self._g])
-        return np.concatenate(parts), rhs, rhs
+        nx, n = self.nx, self.n
+        Phi = np.stack([m[0] for m in step.models])
+        G = np.stack([m[1] for m in step.models])
+        rhs = np.concatenate([m[2] for m in step.models])
+        rhs[0:nx] = step.models[0][2] + Phi[0] @ step.x0
+        phi = -Phi.reshape(n, -1) if self._dense else -Phi[:, self._phi]
+        g = -G.reshape(n, -1) if self._dense else -G[:, self._g]
+        # per interval: x_k+1's identity, then -Phi_k (from k = 1), then -G_k
+        rows = np.concatenate([np.ones((n, nx)), phi, g], axis=1)
+        first = np.concatenate([np.ones(nx), g[0]])
+        return np.concatenate([first, rows[1:].reshape(-1)]), rhs, rhs
 
 
 class ForceCones:
-    """Per knot and wheel, 3 + facets rows on its force: the components bounded (normal force
-    in [0, f_max], all zero for a wheel in the air), then the friction pyramid
-    (`friction_polygon`) about the vertical with coefficient mu."""
+    """Per knot and wheel, rows on its force: its components bounded (normal force in
+    [0, f_max], all zero for a wheel in the air), then the friction pyramid (`friction_polygon`)
+    about the vertical with coefficient mu.
 
-    def __init__(self, n_knots: int, n_wheels: int, mu: float, fz_max: float, facets: int):
-        self.n, self.n_wheels = n_knots, n_wheels
-        per = 3 + facets
+    Two encodings of "zero force in the air", the same feasible set:
+
+    - ``air_rows=False`` (3 + facets rows): the three component rows' *bounds* change with the
+      contact: ``(-inf, inf), (-inf, inf), [0, f_max]`` in contact, ``[0, 0]`` in the air.
+    - ``air_rows=True`` (4 + facets rows): three rows ``a f = 0`` whose *coefficient* ``a`` is 1
+      in the air and 0 in contact, then ``f_z`` in ``[0, f_max]``. Every row's bounds, and so its
+      kind for OSQP (equality, inequality, free), stay the same from one update to the next.
+      OSQP gives equality rows a step size 1000 times the others', and a change of a row's kind
+      changes the KKT matrix's diagonal: OSQP then factorizes it once more in `update` before
+      the factorization the new A values need anyway. Measured on the wheel-aware model's QPs
+      of one TrotForward episode (OSQP 1.1, replayed): 0.5 ms of a 3.2 ms update-and-solve,
+      with the same iteration counts.
+    """
+
+    def __init__(self, n_knots: int, n_wheels: int, mu: float, fz_max: float, facets: int, air_rows: bool = False):
+        self.n, self.n_wheels, self.air_rows = n_knots, n_wheels, bool(air_rows)
+        self._head = 4 if self.air_rows else 3  # the component rows before the pyramid's
+        per = self._head + facets
         self.n_rows = n_knots * n_wheels * per
         self._facets = facets
         self.set_friction(mu)
         below, above = np.full(facets, -np.inf), np.zeros(facets)  # the pyramid's rows: G f <= 0
-        self._lower = np.r_[-np.inf, -np.inf, 0.0, below], np.r_[0.0, 0.0, 0.0, below]  # (contact, air)
-        self._upper = np.r_[np.inf, np.inf, fz_max, above], np.r_[0.0, 0.0, 0.0, above]
+        if self.air_rows:
+            self._lower = np.tile(np.r_[0.0, 0.0, 0.0, 0.0, below], n_knots * n_wheels)
+            self._upper = np.tile(np.r_[0.0, 0.0, 0.0, fz_max, above], n_knots * n_wheels)
+        else:
+            self._lower = np.r_[-np.inf, -np.inf, 0.0, below], np.r_[0.0, 0.0, 0.0, below]  # (contact, air)
+            self._upper = np.r_[np.inf, np.inf, fz_max, above], np.r_[0.0, 0.0, 0.0, above]
 
     def set_friction(self, mu: float) -> None:
         """A new friction coefficient (the pyramids' values; the sparsity stays)."""
         self.mu = float(mu)
         pyramid = friction_polygon(np.array([0.0, 0.0, 1.0]), self.mu, self._facets)
-        block = np.concatenate([np.ones(3), pyramid.reshape(-1)])  # identity rows, then the facets
+        block = np.concatenate([np.ones(self._head), pyramid.reshape(-1)])  # component rows, then the facets
         self._data = np.tile(block, self.n * self.n_wheels)
 
     def pattern(self, layout: VariableLayout) -> tuple[np.ndarray, np.ndarray]:
-        rows, cols, r = [], [], 0
+        rows, cols, r, h = [], [], 0, self._head
         for c in _wheel_forces(layout, self.n, self.n_wheels):
-            rows += [r + np.arange(3), r + 3 + np.repeat(np.arange(self._facets), 3)]  # bounds, pyramid
-            cols += [c, np.tile(c, self._facets)]
-            r += 3 + self._facets
+            rows += [r + np.arange(h), r + h + np.repeat(np.arange(self._facets), 3)]  # components, pyramid
+            cols += [c if h == 3 else np.r_[c, c[2]], np.tile(c, self._facets)]
+            r += h + self._facets
         return np.concatenate(rows), np.concatenate(cols)
 
     def values(self, step: MpcStep) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c = step.contact.reshape(-1, 1)
+        if self.air_rows:
+            data = self._data.reshape(len(c), -1).copy()
+            data[:, :3] = ~c  # a = 1 in the air
+            return data.reshape(-1), self._lower, self._upper
         return (
             self._data,
             np.where(c, *self._lower).reshape(-1),

@@ -157,7 +157,8 @@ def test_one_control_model_reaches_the_ik_the_to_the_mpc_and_the_wbc(monkeypatch
         assert policy.mpc.mass == mass and np.array_equal(policy.mpc.inertia_B, belief.inertia_B)
         (cones,) = [c for c in policy.mpc.qp.constraints if isinstance(c, ForceCones)]
         pyramid = friction_polygon(np.array([0.0, 0.0, 1.0]), used, FRICTION_FACETS).reshape(-1)
-        assert cones.mu == pytest.approx(used) and np.allclose(cones._data[3 : 3 + pyramid.size], pyramid)
+        facets = cones._data[cones._head : cones._head + pyramid.size]
+        assert cones.mu == pytest.approx(used) and np.allclose(facets, pyramid)
     assert env.unwrapped.model.body_mass.sum() == pytest.approx(simulated.total_mass)  # the sim is not told
     assert ExpertPolicy(gym.make("wl_envs/Drive-v0")).mpc.control_model.friction == 0.8
     # the TO, planned with the same model
@@ -196,3 +197,27 @@ def test_mpc_torque_limits_follow_the_envelope_at_the_reference_joint_speeds():
     assert np.allclose(limits[True][1], margin * caps) and np.allclose(limits[True][0], -margin * caps)
     # the reference turns some leg joint fast enough that less than the cap is left
     assert (np.minimum(-limits[False][0], limits[False][1]) < margin * caps - 1.0).any()
+
+
+def test_wheel_mpc_qp_encodings_and_prepared_start_give_the_same_plan():
+    """The wheel-aware MPC's defaults (lifted wheels held by their rows' coefficients, OSQP set up
+    at reset and its first solve started from the reference) solve the same QP as the bounds
+    encoding set up in the first update: to a tight tolerance the plans agree, and the first
+    update from the reference takes fewer OSQP iterations than the one from zero (30 against 60
+    here; 30 against 80 on the Gap, 50 against 160 on PaceForward)."""
+    env = WheeledLeggedEnv("TrotForward")
+    tight = {"eps": 1e-9, "max_iter": 100000}
+    plans, iterations = [], []
+    for air_rows, prepare, eps in ((True, True, 1e-9), (False, False, 1e-9), (True, True, 1e-4), (True, False, 1e-4)):
+        config = MpcConfig(model="wheels", air_rows=air_rows, prepare_at_reset=prepare, **(tight | {"eps": eps}))
+        mpc = ExpertPolicy(env, mpc_config=config).mpc
+        ref, k = mpc.reference, mpc.reference.index(0.0)
+        points = ref.wheel_centre[k] - mpc.wheel_radius * ref.normal[k]
+        x = np.concatenate([_reference_state(ref, 0.0), points.ravel()])
+        assert mpc.update(0.0, x)  # on the reference (where the episodes start, up to reset noise)
+        plans.append(mpc.plan)
+        iterations.append(mpc.stats.iterations[0])
+    coefficients, bounds = plans[0], plans[1]
+    np.testing.assert_allclose(coefficients.u, bounds.u, atol=1e-3)  # [N]
+    np.testing.assert_allclose(coefficients.x, bounds.x, atol=1e-6)
+    assert iterations[2] < iterations[3]

@@ -339,12 +339,13 @@ def test_mpc_dynamics_rows_hold_along_the_local_models_rollout():
     assert np.abs(A @ z - lower).max() > 1e-4
 
 
-def test_mpc_force_cones_admit_forces_in_the_cone_and_none_in_the_air():
+@pytest.mark.parametrize("air_rows", [False, True])
+def test_mpc_force_cones_admit_forces_in_the_cone_and_none_in_the_air(air_rows):
     rng = np.random.default_rng(11)
     contact = np.array([[True, True, False, True]] * N_KNOTS)
     step = _mpc_step(rng, contact)
     mu, fz_max = 0.6, 15.0
-    cones = ForceCones(N_KNOTS, N_WHEELS, mu, fz_max, FRICTION_FACETS)
+    cones = ForceCones(N_KNOTS, N_WHEELS, mu, fz_max, FRICTION_FACETS, air_rows)
     assembler = SparseQpAssembler(_layout(), N_KNOTS, [StateTracking(np.ones(NX), 1.0, N_KNOTS)], [cones])
     _, rows = _rows(assembler, step)
     A, lower, upper = rows["ForceCones"]
@@ -368,6 +369,20 @@ def test_mpc_force_cones_admit_forces_in_the_cone_and_none_in_the_air():
         u = inside.copy()
         change(u)
         assert not admitted(u)
+
+
+def test_mpc_air_rows_keep_every_rows_bounds_when_the_contacts_change():
+    """With ``air_rows`` a lifted wheel is held at zero force by its rows' coefficients, so no
+    row changes kind (equality, inequality, free) between updates; with the bounds encoding the
+    lifted wheel's three component rows do."""
+    rng = np.random.default_rng(13)
+    stance = _mpc_step(rng)
+    lifted = _mpc_step(rng, np.array([[True, False, True, True]] * N_KNOTS))
+    for air_rows, changed in ((True, 0), (False, 3 * N_KNOTS)):
+        cones = ForceCones(N_KNOTS, N_WHEELS, 0.6, 15.0, FRICTION_FACETS, air_rows)
+        assembler = SparseQpAssembler(_layout(), N_KNOTS, [StateTracking(np.ones(NX), 1.0, N_KNOTS)], [cones])
+        (_, a, b), (_, c, d) = (_rows(assembler, s)[1]["ForceCones"] for s in (stance, lifted))
+        assert np.count_nonzero((a != c) | (b != d)) == changed
 
 
 def test_mpc_costs_vanish_at_their_targets_and_sum_in_the_hessian():
