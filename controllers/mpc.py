@@ -147,12 +147,14 @@ class MpcConfig:
             (`benchmarks/mpc_speedup.py`). The rigid body keeps the bounds because its table rows
             (2,000 episodes) were measured with them.
         prepare_at_reset: OSQP is set up at `reset` (on the QP at the reference's state at t = 0)
-            rather than in the first update, which then only updates the values, and the first
-            update's solve starts from the reference (its states, forces and rolling speeds)
-            instead of zero. The setup (3 ms: scaling, the factorization's ordering) is work a
-            robot does before it starts; the start from zero took OSQP 80 iterations on the Gap.
-            None (the default): True for the wheel-aware model, False for the rigid body (as
-            ``air_rows``: set up on other values, OSQP's first solve differs in the tenth digit).
+            rather than in the first update, which then only updates the values: the setup
+            (3 ms: scaling, the factorization's ordering) is work a robot does before it starts.
+            The first solve still starts from zero: started from the reference instead (its
+            states, forces, rolling speeds) it took 30 OSQP iterations instead of 80 on the Gap,
+            but the episodes' tracking error rose by 0.25 mm mean (16 wheel-aware nominal
+            episodes, paired; exploratory). None (the default): True for the wheel-aware model,
+            False for the rigid body (as ``air_rows``: set up on other values, OSQP's first
+            solve differs in the tenth digit).
     """
 
     horizon_s: float = 1.0
@@ -650,11 +652,6 @@ class FeedbackMpc:
         if self._z is not None and self.plan is not None:
             guess = step.guess if step.guess is not None else self._shifted_guess(t)
             self._solver.warm_start(x=guess, y=None)
-        elif self._prepare_at_reset:  # the first update: from the reference
-            parts = [step.x_ref[1:].reshape(-1), step.u_ref.reshape(-1)]
-            if self.wheels:
-                parts.append(step.s_ref.reshape(-1))
-            self._solver.warm_start(x=np.concatenate(parts), y=np.zeros(self.n_rows))
         return self._solver.solve(raise_error=False)
 
     def _setup_solver(self, q: np.ndarray, Ax: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:

@@ -199,25 +199,25 @@ def test_mpc_torque_limits_follow_the_envelope_at_the_reference_joint_speeds():
     assert (np.minimum(-limits[False][0], limits[False][1]) < margin * caps - 1.0).any()
 
 
-def test_wheel_mpc_qp_encodings_and_prepared_start_give_the_same_plan():
+def test_wheel_mpc_qp_encodings_and_prepared_solver_give_the_same_plan():
     """The wheel-aware MPC's defaults (lifted wheels held by their rows' coefficients, OSQP set up
-    at reset and its first solve started from the reference) solve the same QP as the bounds
-    encoding set up in the first update: to a tight tolerance the plans agree, and the first
-    update from the reference takes fewer OSQP iterations than the one from zero (30 against 60
-    here; 30 against 80 on the Gap, 50 against 160 on PaceForward)."""
+    at reset) solve the same QP as the bounds encoding set up in the first update: to a tight
+    tolerance the plans agree, and at the default tolerance the prepared solver's first plan is
+    the unprepared one's (the setup moved out of the update, not the solve changed)."""
     env = WheeledLeggedEnv("TrotForward")
-    tight = {"eps": 1e-9, "max_iter": 100000}
-    plans, iterations = [], []
+    plans = {}
     for air_rows, prepare, eps in ((True, True, 1e-9), (False, False, 1e-9), (True, True, 1e-4), (True, False, 1e-4)):
-        config = MpcConfig(model="wheels", air_rows=air_rows, prepare_at_reset=prepare, **(tight | {"eps": eps}))
+        config = MpcConfig(model="wheels", air_rows=air_rows, prepare_at_reset=prepare, eps=eps, max_iter=100000)
         mpc = ExpertPolicy(env, mpc_config=config).mpc
+        assert mpc.cones.air_rows is air_rows and (mpc._solver is not None) is prepare
         ref, k = mpc.reference, mpc.reference.index(0.0)
         points = ref.wheel_centre[k] - mpc.wheel_radius * ref.normal[k]
         x = np.concatenate([_reference_state(ref, 0.0), points.ravel()])
-        assert mpc.update(0.0, x)  # on the reference (where the episodes start, up to reset noise)
-        plans.append(mpc.plan)
-        iterations.append(mpc.stats.iterations[0])
-    coefficients, bounds = plans[0], plans[1]
+        x[:3] += [0.01, -0.005, 0.005]
+        assert mpc.update(0.0, x)
+        plans[air_rows, prepare, eps] = mpc.plan
+    coefficients, bounds = plans[True, True, 1e-9], plans[False, False, 1e-9]
     np.testing.assert_allclose(coefficients.u, bounds.u, atol=1e-3)  # [N]
     np.testing.assert_allclose(coefficients.x, bounds.x, atol=1e-6)
-    assert iterations[2] < iterations[3]
+    prepared, unprepared = plans[True, True, 1e-4], plans[True, False, 1e-4]
+    np.testing.assert_allclose(prepared.u, unprepared.u, atol=1e-6)
