@@ -23,12 +23,25 @@ casadi's setup is the small graphs'.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
 import numpy as np
-import scipy.sparse as sp
 
 from planners.to.formulation import NlpFormulation
 from wl_envs.codegen import codegen_enabled, compiled_many, library_path
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+
+def _sparse():
+    """scipy.sparse, imported on first use: only building an NLP needs it, not loading one from
+    the cache (its import was 0.13 s of a cached `wl-plan`)."""
+    import scipy.sparse
+
+    return scipy.sparse
+
 
 CODEGEN_FLAGS = ("-O0",)
 """gcc's flags for the kernels' local derivatives (`wl_envs.codegen`). Measured on TrotForward
@@ -45,7 +58,7 @@ def _constant(expr: ca.SX, symbols: ca.SX, what: str) -> ca.DM:
 
 def _scipy(m: ca.DM) -> sp.csr_matrix:
     rows, cols = m.sparsity().get_triplet()
-    return sp.csr_matrix((np.asarray(m.nonzeros(), float), (rows, cols)), shape=m.shape)
+    return _sparse().csr_matrix((np.asarray(m.nonzeros(), float), (rows, cols)), shape=m.shape)
 
 
 def _pairs(left: sp.csr_matrix, left_rows: np.ndarray, right: sp.csr_matrix, right_rows: np.ndarray):
@@ -71,6 +84,7 @@ def _nonzero_map(shape, base: ca.Sparsity, rows, cols, sources, coefficients, n_
     if upper:
         keep = rows <= cols
         rows, cols, sources, coefficients = rows[keep], cols[keep], sources[keep], coefficients[keep]
+    sp = _sparse()
     base_rows, base_cols = (np.asarray(v) for v in base.get_triplet())
     pattern = sp.csc_matrix(
         (np.ones(len(rows) + len(base_rows)), (np.r_[rows, base_rows], np.r_[cols, base_cols])), shape=shape
@@ -300,7 +314,7 @@ class AssembledNlp:
             jac_offset += grp.jac_sparsity.nnz() * grp.n
             hess_offset += grp.hess_sparsity.nnz() * grp.n
         cols, sources, coef = (np.concatenate(v) for v in grad_parts)
-        self.M_grad = _casadi(sp.csr_matrix((coef, (cols, sources)), shape=(self.n_w, jac_offset)))
+        self.M_grad = _casadi(_sparse().csr_matrix((coef, (cols, sources)), shape=(self.n_w, jac_offset)))
         jac = [np.concatenate(v) for v in jac_parts]
         hess = [np.concatenate(v) for v in hess_parts]
         self.jac_sparsity, self.M_jac, self.P_jac = _nonzero_map(
