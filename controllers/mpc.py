@@ -145,7 +145,7 @@ class MpcConfig:
             default): True for the wheel-aware model, False for the rigid body. Both are the same
             feasible set; the coefficients spare OSQP a second factorization per update
             (`benchmarks/mpc_speedup.py`). The rigid body keeps the bounds because its table rows
-            (2,000 episodes) were measured with them.
+            (2,150 episodes: expert, expert_pd, learned_reference) were measured with them.
         prepare_at_reset: OSQP is set up at `reset` (on the QP at the reference's state at t = 0)
             rather than in the first update, which then only updates the values: the setup
             (3 ms: scaling, the factorization's ordering) is work a robot does before it starts.
