@@ -107,13 +107,14 @@ def _nonzero_map(shape, base: ca.Sparsity, rows, cols, sources, coefficients, n_
 
 
 def _pack(value):
-    """`value` for pickling: a DM or Sparsity as plain lists and arrays (casadi's own serialized
-    form of a 800 k-entry map is 38 MB of text and takes 0.5 s to read back)."""
+    """`value` for pickling: a DM or Sparsity as plain lists (casadi's own serialized form of a
+    800 k-entry map is 38 MB of text and takes 0.5 s to read back; from lists, a DM of the
+    TrotForward Hessian's 782 k-entry map is built in 0.03 s, from a numpy array in 0.09 s)."""
     if isinstance(value, (ca.DM, ca.Sparsity)):
         sparsity = value.sparsity() if isinstance(value, ca.DM) else value
         packed = {"shape": sparsity.shape, "colind": sparsity.colind(), "row": sparsity.row()}
         if isinstance(value, ca.DM):
-            packed["nonzeros"] = np.asarray(value.nonzeros(), float)
+            packed["nonzeros"] = value.nonzeros()  # a list: casadi reads one 3x faster than an array
         return ("casadi", packed)
     return value
 
