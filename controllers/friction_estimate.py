@@ -51,6 +51,19 @@ wheel-aware expert and the WBC alone that had slipped, the decreases fall from 1
 0.92-1.09 per episode and 69 still succeed (70 before); over the whole table see
 ``results/table_change.md``.
 
+**Direction.** Kinetic friction opposes sliding: a wheel that slides because the ground cannot
+give the tangential force the controller asks of it slides against that force. A slip counts
+only while the wheel's tangential velocity over the window points against the window's mean
+commanded tangential force, the cosine between them at most ``-opposition`` (0.5 by default,
+`WbcConfig.slip_opposition`). At the 97 detections in the wheel-aware expert's table episodes
+where its estimate fired, the cosine (mean over the ticks that counted, *exploratory*) was
+-0.96 to -1.0 at all 25 on ``low_friction`` (true 0.5), while on the ``hardware`` condition's
+grippy ground (true friction over 0.8) it spread from -1 to +0.96, a bouncing wheel moving
+wherever its leg swings it. Over the 300 table episodes of the four torque controllers where the
+estimate had fired, the gate removes a third of the decreases (1.26-1.47 to 0.84-1.07 per
+episode) and keeps every ``low_friction`` one at the same tick (their errors unchanged to the
+bit); see ``results/table_change_delay.md`` for the table.
+
 The defaults were chosen on measurements (expert, friction adaptation off, largest speed over
 the wheels per tick): under the ``hardware`` condition's estimate on grippy ground (friction
 1.07) the 0.1 s window's speed stays below 0.36 m/s (0.05 s window: up to 0.57 m/s, 0.8 in 11
@@ -92,6 +105,10 @@ class FrictionEstimate:
         refractory_s: the shortest time between two decreases [s].
         min_load_n: with loads given to `update`, a wheel's slip counts only while the wheel has
             carried at least this [N] for the whole window (`controllers.contact_force`).
+        opposition: with the commanded forces given to `update`, a wheel's slip counts only while
+            its tangential velocity over the window points against the window's mean commanded
+            tangential force: the cosine between them at most ``-opposition`` (see *Direction*
+            in the module docstring). None: any direction.
     """
 
     def __init__(
@@ -108,12 +125,15 @@ class FrictionEstimate:
         slip_time_s: float = 0.05,
         refractory_s: float = 0.1,
         min_load_n: float = 0.0,
+        opposition: float | None = None,
     ):
         if not (0 < margin <= 1 and 0 < decrease <= 1 and 0 < mu_min and told > 0 and dt > 0):
             raise ConfigError(
                 "FrictionEstimate needs told > 0, dt > 0, 0 < margin <= 1, 0 < decrease <= 1 and mu_min > 0; "
                 f"got told={told!r}, dt={dt!r}, margin={margin!r}, decrease={decrease!r}, mu_min={mu_min!r}"
             )
+        if opposition is not None and not (-1 <= opposition <= 1):
+            raise ConfigError(f"FrictionEstimate needs opposition in [-1, 1] or None; got {opposition!r}")
         if not (slip_speed_m_s > 0 and window_s >= dt and slip_time_s >= 0 and refractory_s >= 0):
             raise ConfigError(
                 "FrictionEstimate needs slip_speed_m_s > 0, window_s >= dt, slip_time_s >= 0 and refractory_s >= 0; "
@@ -126,6 +146,7 @@ class FrictionEstimate:
         self.persistence = max(1, round(slip_time_s / dt))
         self.refractory = round(refractory_s / dt)
         self.min_load = float(min_load_n)
+        self.opposition = None if opposition is None else float(opposition)
         self.reset()
 
     def reset(self) -> None:
@@ -136,6 +157,9 @@ class FrictionEstimate:
         self._q: deque = deque(maxlen=self.window + 1)
         self._spin: deque = deque(maxlen=self.window)
         self._spin_sum = 0.0  # the sum of the window's spin rates
+        self._force: deque = deque(maxlen=self.window)  # the window's commanded forces (n, 3) [N]
+        self._force_sum = 0.0
+        self._vt: np.ndarray | None = None  # the last window's tangential velocities (n, 3) [m/s]
         self._held: np.ndarray | None = None  # per wheel, ticks in contact on end
         self._loaded: np.ndarray | None = None  # per wheel, ticks in contact and loaded on end
         self._since = self.refractory  # ticks since the last decrease
@@ -157,9 +181,21 @@ class FrictionEstimate:
         v = pin.difference(self.model, self._q[0], q) / (self.window * self.dt)
         v[self.spin_idx] = self._spin_sum / len(self._spin)
         vc = (contact_J @ v).reshape(n, 3)
-        vt = vc - np.sum(vc * normal, axis=1, keepdims=True) * normal
+        vt = self._vt = vc - np.sum(vc * normal, axis=1, keepdims=True) * normal
         out[held] = np.linalg.norm(vt[held], axis=1)
         return out
+
+    def opposes(self, normal: np.ndarray) -> np.ndarray:
+        """Shape (n,): per wheel, whether the last window's tangential velocity points against
+        the window's mean commanded tangential force (cosine at most ``-opposition``); all True
+        without `opposition` or commanded forces."""
+        n = normal.shape[0]
+        if self.opposition is None or not self._force or self._vt is None:
+            return np.ones(n, bool)
+        f = self._force_sum / len(self._force)
+        ft = f - np.sum(f * normal, axis=1, keepdims=True) * normal
+        dot = np.sum(self._vt * ft, axis=1)
+        return dot <= -self.opposition * np.linalg.norm(self._vt, axis=1) * np.linalg.norm(ft, axis=1) - 1e-12
 
     def update(
         self,
@@ -169,18 +205,27 @@ class FrictionEstimate:
         contact_J: np.ndarray,
         normal: np.ndarray,
         load: np.ndarray | None = None,
+        force: np.ndarray | None = None,
     ) -> bool:
         """One tick: the estimated configuration `q`, the measured wheel spin rates [rad/s], the
         contact state, the contact Jacobian (3n, nv), the terrain normals (n, 3) and, if known,
         each wheel's load [N] (a wheel's slip then counts only after a whole window in contact
         with at least `min_load_n`; `slip_speed_max` stays the largest over every wheel in
-        contact). True when the belief was lowered."""
+        contact) and, if known, the forces (n, 3) [N] the controller commanded of the ground this
+        tick (a wheel's slip then counts only against them, `opposition`). True when the belief
+        was lowered."""
         self._q.append(np.array(q, copy=True))
         if len(self._spin) == self.window:
             self._spin_sum = self._spin_sum - self._spin[0]
         spin = np.array(wheel_spin, dtype=float)
         self._spin.append(spin)
         self._spin_sum = self._spin_sum + spin
+        if force is not None and self.opposition is not None:
+            f = np.array(force, dtype=float).reshape(-1, 3)
+            if len(self._force) == self.window:
+                self._force_sum = self._force_sum - self._force[0]
+            self._force.append(f)
+            self._force_sum = self._force_sum + f
         contact = np.asarray(contact, bool)
         self._held = np.where(contact, (0 if self._held is None else self._held) + 1, 0)
         if load is not None:
@@ -193,6 +238,8 @@ class FrictionEstimate:
         over = speeds > self.slip_speed
         if load is not None:
             over &= self._loaded > self.window
+        if over.any():
+            over &= self.opposes(normal)
         self._slipping = self._slipping + 1 if np.any(over) else 0
         if self._slipping >= self.persistence and self._since >= self.refractory and self.believed > self.mu_min:
             self.believed = max(self.mu_min, self.decrease * self.believed)

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from controllers.contact_force import ContactForceObserver
+from controllers.delay_estimate import DelayEstimate
 from controllers.friction_estimate import FrictionEstimate
 from controllers.reference import ControlReference
 from controllers.wbc import WbcConfig, WbcTarget, WholeBodyController
@@ -77,7 +78,12 @@ class WbcPolicy:
         self.wbc = WholeBodyController(self.control_model, base.terrain, wbc_config, dt=base.control_dt)
         self.robot = self.wbc.robot
         cfg = self.wbc.config
-        self.lookahead = round(cfg.delay_compensation_s / base.control_dt)
+        # the loop delay compensated [ticks]: the configured one, else the one identified online
+        self.fixed_lookahead = round(cfg.delay_compensation_s / base.control_dt)
+        self.lookahead = self.fixed_lookahead
+        self.delay_estimate = (
+            DelayEstimate(base.control_dt) if cfg.delay_estimation and not self.fixed_lookahead else None
+        )
         # the friction the controllers assume: what they are told, less a margin, lowered on slip
         self.friction_estimate = (
             FrictionEstimate(
@@ -88,6 +94,7 @@ class WbcPolicy:
                 margin=cfg.friction_margin,
                 mu_min=cfg.friction_min,
                 min_load_n=cfg.slip_min_load_n,
+                opposition=cfg.slip_opposition,
             )
             if cfg.friction_adaptation
             else None
@@ -117,6 +124,9 @@ class WbcPolicy:
             self.set_friction(self.friction_estimate.used)
         if self.contact_force is not None:
             self.contact_force.reset()
+        if self.delay_estimate is not None:
+            self.delay_estimate.reset()
+            self.lookahead = 0
         self._commanded = np.zeros(len(self.wbc.v_joint))  # the last tick's torques [N m]
         self._in_flight: list[np.ndarray] = []  # qdd the WBC expected of its last commands
         self._solve_times: list[float] = []
@@ -137,21 +147,26 @@ class WbcPolicy:
         q = self.robot.q_from_mujoco(qpos, idx.qpos_joint, idx.qpos_root)
         v = self.robot.v_from_mujoco(qpos, qvel, idx.qvel_joint, idx.qpos_root, idx.qvel_root)
         measured_q, measured_v = q, v
+        delay = self.delay_estimate
+        if delay is not None:
+            self.lookahead = delay.update(measured_v[self.wbc.v_joint])
         if self.lookahead:
             k, q, v = self._predict(k, q, v)
         out = self.wbc.compute(q, v, self.target(k, q, v))
+        if delay is not None:
+            delay.commanded(None if out.qdd is None else out.qdd[self.wbc.v_joint])
         est, state = self.friction_estimate, self.wbc.last_state
         if est is not None and state is not None:
             load = None
             if self.contact_force is not None:
                 load = self.contact_force.update(measured_q, measured_v, self._commanded, state.contact_J, state.normal)
             wheel_spin = measured_v[self.wbc.v_wheel]
-            if est.update(measured_q, wheel_spin, out.contact, state.contact_J, state.normal, load):
+            if est.update(measured_q, wheel_spin, out.contact, state.contact_J, state.normal, load, out.force):
                 self.set_friction(est.used)
         self._commanded = out.tau
-        if self.lookahead:
+        if self.lookahead or delay is not None:  # the last commands' accelerations, newest last
             self._in_flight.append(out.qdd if out.qdd is not None else np.zeros(self.robot.model.nv))
-            del self._in_flight[: -self.lookahead]
+            del self._in_flight[: -(self.fixed_lookahead or delay.max_steps)]
         self._solve_times.append(out.solve_time_s)
         self._tick_times.append(out.tick_time_s)
         self._saturated += out.saturated
@@ -159,15 +174,17 @@ class WbcPolicy:
         return (out.tau / self.wbc.tau_max).astype(np.float32)
 
     def _predict(self, k: int, q: np.ndarray, v: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
-        """The state when this tick's torques will act (`WbcConfig.delay_compensation_s` ahead):
+        """The state when this tick's torques will act (`lookahead` ticks ahead: the configured
+        `WbcConfig.delay_compensation_s`, else the online estimate, `controllers.delay_estimate`):
         (q, v) carried forward with the accelerations the WBC expected of the commands still in
         flight, oldest first (semi-implicit Euler on the configuration manifold), and the step
         index that far ahead."""
         dt = self.env.control_dt
-        for qdd in self._in_flight:
+        in_flight = self._in_flight[max(0, len(self._in_flight) - self.lookahead) :] if self.lookahead else []
+        for qdd in in_flight:
             v = v + dt * qdd
             q = pin.integrate(self.robot.model, q, dt * v)
-        return k + len(self._in_flight), q, v
+        return k + len(in_flight), q, v
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3's signature; one observation (60,) or a batch of one (1, 60)."""
@@ -193,6 +210,18 @@ class WbcPolicy:
             # torques the WBC clipped to its limits (the envelope), per joint and tick
             "wbc_saturated_fraction": self._saturated / (16 * len(tick)) if len(tick) else 0.0,
             **self._friction_info(),
+            **self._delay_info(),
+        }
+
+    def _delay_info(self) -> dict:
+        est = self.delay_estimate
+        if est is None:
+            return {}
+        # the delay compensated at the end, and the estimate with its residual ratio
+        return {
+            "delay_compensated_ms": 1e3 * self.lookahead * self.env.control_dt,
+            "delay_estimate_ms": 1e3 * est.estimate * self.env.control_dt,
+            "delay_estimate_ratio": est.ratio,
         }
 
     def _friction_info(self) -> dict:

@@ -90,7 +90,10 @@ class WbcConfig:
             (`controllers.contact_estimate.ContactEstimate`).
         delay_compensation_s: the loop delay [s] the policy compensates: it computes each tick's
             torques for the state predicted that far ahead (`WbcPolicy`), from the accelerations
-            the WBC expected of the commands still in flight. 0: none.
+            the WBC expected of the commands still in flight. 0: none, or the estimate's.
+        delay_estimation: with no `delay_compensation_s`, the policy identifies the loop delay
+            online from its commands and the measured joint velocities and compensates it once
+            the estimate is clear (`controllers.delay_estimate`); False: no compensation.
         friction_adaptation, friction_margin: the policy keeps its forces within
             ``friction_margin`` times the friction it believes, which starts at the told one
             (`ControlModel.friction`) and falls when a stance wheel slips
@@ -100,6 +103,9 @@ class WbcConfig:
             detector only while its load, estimated from the commanded torques and the measured
             motion (`controllers.contact_force`), is at least this [N]; 0: the schedule alone.
         load_observer_s: that estimate's time constant [s].
+        slip_opposition: a wheel's slip counts only while it slides against the tangential force
+            the WBC commanded of it (the cosine between its velocity and that force at most
+            ``-slip_opposition``, `controllers.friction_estimate`); None: any direction.
         torque_decay: factor applied to the last good torques on each failed tick.
         solver: one of `controllers.qp.QP_SOLVERS`.
     """
@@ -127,11 +133,13 @@ class WbcConfig:
     ground_offset_max_m: float = 0.05
     ground_release_m: float = 0.05
     delay_compensation_s: float = 0.0
+    delay_estimation: bool = True
     friction_adaptation: bool = True
     friction_margin: float = 0.8
     friction_min: float = 0.5
     slip_min_load_n: float = 40.0
     load_observer_s: float = 0.02
+    slip_opposition: float | None = 0.5
     torque_decay: float = 0.9
     solver: str = "daqp"
 

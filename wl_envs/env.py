@@ -241,6 +241,8 @@ class WheeledLeggedEnv(gym.Env):
         self.model = build_scene(self.robot, self.sim_terrain, action_mode, pd_gains, sim_options)
         self.data = mujoco.MjData(self.model)
         self.index = MjIndex.from_model(self.model)
+        self._wheel_of_geom = np.full(self.model.ngeom, -1)  # geom id -> wheel index, -1 elsewhere
+        self._wheel_of_geom[self.index.wheel_geom] = np.arange(len(self.index.wheel_geom))
         rate = CONTROL_RATE_HZ[action_mode]
         self.frame_skip = max(1, round(1.0 / (rate * self.model.opt.timestep)))
         self.control_dt = self.frame_skip * self.model.opt.timestep
@@ -570,15 +572,19 @@ class WheeledLeggedEnv(gym.Env):
         """Contact force of the terrain on each wheel, world frame [N]. Shape (4, 3)."""
         d = self.data
         out = np.zeros((4, 3))
+        if not d.ncon:
+            return out
         wrench = np.zeros(6)
-        for c in range(d.ncon):
-            contact = d.contact[c]
-            for sign, geom in ((1.0, contact.geom[1]), (-1.0, contact.geom[0])):
-                hits = np.flatnonzero(self.index.wheel_geom == geom)
-                if len(hits):
-                    mujoco.mj_contactForce(self.model, d, c, wrench)
-                    # the contact frame's rows are its axes in the world; the force acts on geom[1]
-                    out[hits[0]] += sign * (contact.frame.reshape(3, 3).T @ wrench[:3])
+        wheel = self._wheel_of_geom[d.contact.geom[: d.ncon]]  # (ncon, 2): wheel index or -1
+        frames = d.contact.frame[: d.ncon]
+        for c in np.flatnonzero((wheel >= 0).any(axis=1)):
+            mujoco.mj_contactForce(self.model, d, int(c), wrench)
+            # the contact frame's rows are its axes in the world; the force acts on geom[1]
+            f = frames[c].reshape(3, 3).T @ wrench[:3]
+            if wheel[c, 1] >= 0:
+                out[wheel[c, 1]] += f
+            if wheel[c, 0] >= 0:
+                out[wheel[c, 0]] -= f
         return out
 
     def _get_obs(self) -> np.ndarray:

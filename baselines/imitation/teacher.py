@@ -59,8 +59,14 @@ ANCHORS = ("measured", "reference")
 class PdTeacher:
     """``PdTeacher(env).predict(obs) -> (pd action, None)`` for a ``pd``-mode env; ``reset()``."""
 
-    def __init__(self, env, anchor_s: float = 0.01, wheel_lead_s: float | None = None, expert_factory=None,
-                 anchor: str = "measured"):
+    def __init__(
+        self,
+        env,
+        anchor_s: float = 0.01,
+        wheel_lead_s: float | None = None,
+        expert_factory=None,
+        anchor: str = "measured",
+    ):
         """`anchor_s`: h above [s]; `wheel_lead_s`: the wheels' lead on the expert's acceleration [s]
         (default `wheel_lead`: the drive's kv / kp plus half the control period); `anchor`: the
         leg targets about the measured joints (``"measured"``) or about the IK reference
@@ -77,8 +83,12 @@ class PdTeacher:
         self.twin = WheeledLeggedEnv(**(base._init_kwargs | {"action_mode": "torque", "render_mode": None}))
         self.expert = (expert_factory or ExpertPolicy)(self.twin)
         # the torques applied are the pd law's, not the expert's, and it is called every 20 ms:
-        # its slip detector goes by the contact schedule alone
+        # its slip detector goes by the contact schedule alone, whatever the forces it commanded
         self.expert.contact_force = None
+        if self.expert.friction_estimate is not None:
+            self.expert.friction_estimate.opposition = None
+        self.expert.delay_estimate = None  # the pd law acts on its own clock: no loop delay to find
+        self.expert.lookahead = self.expert.fixed_lookahead
         self.gains = base._init_kwargs["pd_gains"] or PdGains()
         self.wheel_lead_s = wheel_lead(self.gains, base.control_dt) if wheel_lead_s is None else float(wheel_lead_s)
         self.wheel = np.isin(np.arange(16), WHEEL_JOINT_SLOTS)
