@@ -9,7 +9,8 @@ Mechanisms (`controllers.wbc.WbcConfig`):
 - ``contact``: the contact estimate (`controllers.contact_estimate`) against the planned terrain
   trusted (``ground_offset_max_m=0``);
 - ``delay``: delay compensation of 12.5 ms (the middle of the benchmark's 0–25 ms actuator
-  delay) against none (the default);
+  delay) against none (``delay_estimation=False``; the default now identifies the delay online,
+  `controllers.delay_estimate`, measured in ``results/table_change_delay.md``);
 - ``mpc_torque`` (the expert only): the MPC's joint-torque limits
   (`controllers.mpc.MpcConfig.torque_limits`) off (the default) against on;
 - ``wheel_spin`` (the wheel-aware expert only): the WBC tracking the wheel-aware MPC's rolling
@@ -45,7 +46,8 @@ from wl_envs.scenarios import SCENARIOS
 
 MECHANISMS = {
     # name: (conditions, {setting: {"wbc": WbcConfig overrides, "mpc": MpcConfig overrides}}[, controllers]);
-    # the first setting is today's default; the controllers default to CONTROLLERS
+    # the first setting is the default (delay: none, the default before the online estimate); the controllers
+    # default to CONTROLLERS
     "friction": (("low_friction", "nominal"), {"on": {}, "off": {"wbc": {"friction_adaptation": False}}}),
     "friction_floor": (
         ("hardware", "low_friction", "actuator", "nominal"),
@@ -53,7 +55,10 @@ MECHANISMS = {
         ("expert", "expert_wheels", "wbc_only"),
     ),
     "contact": (("hardware",), {"on": {}, "off": {"wbc": {"ground_offset_max_m": 0.0}}}),
-    "delay": (("actuator", "hardware", "nominal"), {"off": {}, "12.5 ms": {"wbc": {"delay_compensation_s": 0.0125}}}),
+    "delay": (
+        ("actuator", "hardware", "nominal"),
+        {"off": {"wbc": {"delay_estimation": False}}, "12.5 ms": {"wbc": {"delay_compensation_s": 0.0125}}},
+    ),
     "mpc_torque": (
         ("actuator", "hardware", "nominal"),
         {"off": {}, "on": {"mpc": {"torque_limits": True}}},

@@ -18,21 +18,28 @@ velocities follow them ``d`` ticks late: over a window of ``W`` ticks,
 
     v_k - v_(k-W) = dt * sum_(j=k-W)^(k-1) a_(j-d) + noise.
 
-For every candidate ``d`` in ``0 .. max_steps - 1`` the squared residual of that relation,
-summed over the 16 joints, accumulates from the episode's start; the estimate is the candidate
-with the smallest sum. The state estimate's velocity noise enters every candidate alike and
-averages out; the commands' changes (touch-downs, swing, wheel torque steps) tell the
-candidates apart. The residuals use only what the robot has: the estimated joint velocities and
-its own commands. (The loop delay is a property of the robot: it is not re-estimated per tick
-from a short window, which the noise would swamp.)
+For every candidate ``d`` in ``0 .. max_steps - 1`` the norm of that relation's residual over
+the 16 joints accumulates from the episode's start; the estimate is the candidate with the
+smallest sum. (The norm, not its square: an impact or a slip puts into one tick a residual that
+no command explains, and squared it outweighed a second of evidence: a no-delay drive and the
+end of a stop read 6-13 ticks for a few ticks, *exploratory*.) The state estimate's velocity
+noise enters every candidate alike and averages out; the commands' changes (touch-downs, swing,
+wheel torque steps) tell the candidates apart. The residuals use only what the robot has: the
+estimated joint velocities and its own commands. (The loop delay is a property of the robot: it
+is not re-estimated per tick from a short window, which the noise would swamp.)
 
-**When it is used.** The estimate is compensated only when it is at least `min_steps` ticks
-and its residual is below the no-delay candidate's by the factor `min_ratio`, after `settle_s`.
-Without a delay, the ``estimation`` condition's correlated velocity noise biases the estimate to
-1-3 ticks with ratios of at most 1.04; with delays of 4-12 ticks the ratio reaches 1.16-1.98
-within 0.25-0.75 s, the estimate within one tick of the truth (28 recorded episodes of the
-wheel-aware expert, uncompensated, *exploratory*). Driving, where the legs hardly move, tells
-the candidates apart least (ratio 1.05 at 8-9 ticks, left uncompensated) and needs it least.
+**When it is used.** The estimate is compensated once it is at least `min_steps` ticks, its
+accumulated residual is below the no-delay candidate's by the factor `min_ratio`, after
+`settle_s`, and all of that has held, for the same candidate, for `hold_s`; a change (back to
+none too) must hold as long. Without a delay the ``estimation`` condition's correlated velocity
+noise biases the estimate by 1-3 ticks at times, and a 2-tick observation latency (the ``latency``
+condition's most) reads 2-3: 4 ticks is the smallest delay compensated (a 7.5 ms loop delay
+costs nothing measurable: the wheel-aware expert survives every ``hardware`` episode with 7.5 ms
+or less, 50 of 50). Replayed on 42 recorded episodes of the four torque controllers
+(uncompensated, *exploratory*): none of the 24 with 0-2 ticks of delay is ever compensated,
+and 14 of the 18 with 4-12 ticks are compensated within a tick of the truth from a median
+0.5 s on; driving, where the legs hardly move, tells the candidates apart least (ratios of
+1.05 at 7-9 ticks, left uncompensated) and needs it least.
 """
 
 from __future__ import annotations
@@ -56,6 +63,8 @@ class DelayEstimate:
         min_ratio: the no-delay candidate's residual over the estimate's, at least, to
             compensate it.
         settle_s: nothing is compensated before this much time [s].
+        hold_s: how long a candidate (or none) must have been the one to compensate before it
+            is [s].
     """
 
     def __init__(
@@ -63,9 +72,10 @@ class DelayEstimate:
         dt: float,
         max_steps: int = 15,
         window_steps: int = 4,
-        min_steps: int = 3,
-        min_ratio: float = 1.1,
+        min_steps: int = 4,
+        min_ratio: float = 1.05,
         settle_s: float = 0.25,
+        hold_s: float = 0.1,
     ):
         if not (dt > 0 and max_steps >= 1 and window_steps >= 1 and min_steps >= 1 and min_ratio >= 1):
             raise ConfigError(
@@ -75,13 +85,15 @@ class DelayEstimate:
         self.dt, self.max_steps, self.window = float(dt), int(max_steps), int(window_steps)
         self.min_steps, self.min_ratio = int(min_steps), float(min_ratio)
         self.settle = round(settle_s / dt)
+        self.hold = round(hold_s / dt)
         self.reset()
 
     def reset(self) -> None:
         """Forget everything (call at episode start)."""
-        self.cost = np.zeros(self.max_steps)  # accumulated squared residual per candidate
+        self.cost = np.zeros(self.max_steps)  # accumulated residual norm per candidate
         self.ticks = 0  # ticks seen
         self.steps = 0  # the delay compensated now [ticks]
+        self._want, self._held = 0, 0  # the delay the evidence asks for, and for how many ticks
         self._v: deque = deque(maxlen=self.window + 1)  # measured joint velocities, newest last
         # the running sums c_i = sum_(j<i) a_j, newest last: c_k .. c_(k - max_steps - window + 1)
         self._c: deque = deque(maxlen=self.max_steps + self.window)
@@ -111,10 +123,14 @@ class DelayEstimate:
             d = np.arange(self.max_steps)
             expected = self.dt * (c[n - 1 - d] - c[n - 1 - d - W])  # (max_steps, n_joints)
             change = self._v[-1] - self._v[0]
-            self.cost += np.sum((change - expected) ** 2, axis=1)
+            self.cost += np.linalg.norm(change - expected, axis=1)
             d_hat = self.estimate
             use = self.ticks >= self.settle and d_hat >= self.min_steps and self.ratio >= self.min_ratio
-            self.steps = d_hat if use else 0
+            want = d_hat if use else 0
+            self._held = self._held + 1 if want == self._want else 0
+            self._want = want
+            if self._held >= self.hold:
+                self.steps = want
         return self.steps
 
     def commanded(self, qdd_joint: np.ndarray | None) -> None:
