@@ -59,10 +59,12 @@ commanded tangential force, the cosine between them at most ``-opposition`` (0.5
 where its estimate fired, the cosine (mean over the ticks that counted, *exploratory*) was
 -0.96 to -1.0 at all 25 on ``low_friction`` (true 0.5), while on the ``hardware`` condition's
 grippy ground (true friction over 0.8) it spread from -1 to +0.96, a bouncing wheel moving
-wherever its leg swings it. Over the 300 table episodes of the four torque controllers where the
-estimate had fired, the gate removes a third of the decreases (1.26-1.47 to 0.84-1.07 per
-episode) and keeps every ``low_friction`` one at the same tick (their errors unchanged to the
-bit); see ``results/table_change_delay.md`` for the table.
+wherever its leg swings it. Re-running the 300 table episodes of the four torque controllers
+where the estimate had fired with the gate alone (before the delay estimate, *exploratory*),
+the decreases per episode fell from 1.23-1.47 to 0.84-1.07 and every ``low_friction`` detection
+stayed at its tick; survival moved by +3 / +1 / +2 / -2 episodes (wheel-aware expert, learned
+reference, WBC alone, rigid-body expert). The table's 175 ``low_friction`` episodes of the four torque controllers are
+unchanged by it to the bit (``results/table_change_delay.md``, with the delay estimate).
 
 The defaults were chosen on measurements (expert, friction adaptation off, largest speed over
 the wheels per tick): under the ``hardware`` condition's estimate on grippy ground (friction

@@ -2,6 +2,7 @@
 ground more slippery than planned and the assumed friction falls; ground that grips leaves it."""
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 import wl_envs
@@ -56,32 +57,61 @@ def test_bad_settings_are_refused(bad):
         FrictionEstimate(0.8, 0.0025, None, [], **bad)
 
 
-def test_a_bouncing_trot_stops_at_its_goal_once_only_loaded_wheels_count():
-    # the table's TrotForward hardware episode, seed 5 (true friction 0.52). By the contact
-    # schedule alone (``slip_min_load_n=0``) the bouncing trot's airborne wheels read as slips:
-    # with the belief's floor at 0.3 the forces end within 0.24 of the normal force and the robot,
-    # unable to brake, ends off its goal; the floor at 0.5 let it stop. Counting a wheel's slip
-    # only while the wheel carries load (`controllers.contact_force`), one slip is seen (0.64 ->
-    # 0.448, below the true 0.52) and the robot stops at its goal whatever the floor.
+def test_a_bouncing_trot_stops_at_its_goal_with_each_guard_against_false_slips():
+    # the table's TrotForward hardware episode, seed 5: true friction 0.52, 25 ms of loop delay.
+    # By the contact schedule alone, any direction and no delay compensation, the bouncing
+    # trot's airborne wheels read as slips: with the belief's floor at 0.3 the forces end within
+    # 0.24 of the normal force and the robot, unable to brake, ends off its goal. Counting a
+    # wheel's slip only while it carries load (`controllers.contact_force`), or only while it
+    # slides against the force commanded of it, one slip is seen (0.64 -> 0.448, below the true
+    # 0.52) and the robot stops at its goal; with the delay identified and compensated (the
+    # defaults) the trot no longer bounces and no slip is seen at all.
     from baselines.bench.episode import Task, make_env
     from controllers.expert import ExpertPolicy
     from controllers.mpc import MpcConfig
 
+    unguarded = {"slip_min_load_n": 0.0, "slip_opposition": None, "delay_estimation": False, "friction_min": 0.3}
     ends = {}
-    for gate in (0.0, 40.0):
-        for floor in (0.3, 0.5):
-            task = Task("TrotForward", "expert_wheels", "to", "hardware", 5)
-            env, params = make_env(task)
-            assert params["friction"]["mu"] > 0.5
-            config = WbcConfig(friction_min=floor, slip_min_load_n=gate)
-            policy = ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"), wbc_config=config)
-            _, _, info = rollout(env, policy, seed=task.env_seed)
-            ends[gate, floor] = info, policy.info()
-    (info, out) = ends[0.0, 0.3]
+    for name, change in (
+        ("none", {}),
+        ("load", {"slip_min_load_n": 40.0}),
+        ("direction", {"slip_opposition": 0.5}),
+        ("defaults", None),
+    ):
+        task = Task("TrotForward", "expert_wheels", "to", "hardware", 5)
+        env, params = make_env(task)
+        assert params["friction"]["mu"] > 0.5
+        config = WbcConfig() if change is None else WbcConfig(**(unguarded | change))
+        policy = ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"), wbc_config=config)
+        _, _, info = rollout(env, policy, seed=task.env_seed)
+        ends[name] = info, policy.info()
+    info, out = ends["none"]
     assert out["friction_slips"] >= 2 and out["friction_used"] == pytest.approx(0.8 * 0.3)
     assert not info["fell"] and not info["is_success"]
-    assert ends[0.0, 0.5][0]["is_success"]
-    for floor in (0.3, 0.5):
-        info, out = ends[40.0, floor]
+    for name in ("load", "direction"):
+        info, out = ends[name]
         assert info["is_success"] and out["friction_slips"] == 1
         assert out["friction_used"] == pytest.approx(0.8 * 0.8 * 0.7)
+    info, out = ends["defaults"]
+    assert info["is_success"] and out["friction_slips"] == 0 and out["delay_compensated_ms"] == pytest.approx(25.0)
+
+
+@pytest.mark.parametrize("push, slips", [(-1.0, 1), (+1.0, 0), (None, 1)])
+def test_a_wheel_slides_only_against_the_force_it_was_asked_for(push, slips):
+    # the standing robot's base (and its four wheels, not spinning) carried forward at 0.6 m/s:
+    # every contact point slides over the 0.4 m/s threshold. Against the commanded tangential
+    # force (the ground asked to push back, -x) that is a slip; along it, a wheel moved by its
+    # leg, not one the ground let go; without the commanded forces, any direction counts.
+    env = gym.make(wl_envs.env_id("Drive"))
+    policy = WbcOnlyPolicy(env)
+    obs, _ = env.reset(seed=0)
+    policy.predict(obs)
+    state = policy.wbc.last_state
+    est = FrictionEstimate(0.8, 0.0025, policy.robot.model, policy.wbc.v_wheel, opposition=0.5)
+    force = None if push is None else np.tile([100.0 * push, 0.0, 120.0], (4, 1))
+    q = state.q.copy()
+    for _ in range(90):  # one window, the 50 ms it must last, and less than the 0.1 s refractory after
+        q[0] += 0.6 * 0.0025
+        est.update(q, np.zeros(4), np.ones(4, bool), state.contact_J, state.normal, None, force)
+    assert est.slips == slips and est.slip_speed_max > 0.55
+    assert est.used == pytest.approx(0.8 * (0.7 if slips else 1.0) * 0.8)
