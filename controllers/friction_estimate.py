@@ -89,6 +89,24 @@ import pinocchio as pin
 from wl_envs.errors import ConfigError
 
 
+class _WindowMean:
+    """The mean of the last `n` arrays pushed, kept as a running sum."""
+
+    def __init__(self, n: int):
+        self.values: deque = deque(maxlen=n)
+        self.sum = 0.0
+
+    def push(self, x) -> None:
+        x = np.array(x, dtype=float)
+        if len(self.values) == self.values.maxlen:
+            self.sum = self.sum - self.values[0]
+        self.values.append(x)
+        self.sum = self.sum + x
+
+    def mean(self) -> np.ndarray:
+        return self.sum / len(self.values)
+
+
 class FrictionEstimate:
     """The friction the controllers assume, lowered when a stance wheel slips (see the module
     docstring). Units: friction coefficients (dimensionless), seconds, metres per second.
@@ -157,10 +175,8 @@ class FrictionEstimate:
         self.slips = 0  # decreases this episode
         self.slip_speed_max = 0.0  # the largest measured slip speed this episode [m/s]
         self._q: deque = deque(maxlen=self.window + 1)
-        self._spin: deque = deque(maxlen=self.window)
-        self._spin_sum = 0.0  # the sum of the window's spin rates
-        self._force: deque = deque(maxlen=self.window)  # the window's commanded forces (n, 3) [N]
-        self._force_sum = 0.0
+        self._spin = _WindowMean(self.window)  # the wheels' spin rates [rad/s]
+        self._force = _WindowMean(self.window)  # the commanded forces (n, 3) [N]
         self._vt: np.ndarray | None = None  # the last window's tangential velocities (n, 3) [m/s]
         self._held: np.ndarray | None = None  # per wheel, ticks in contact on end
         self._loaded: np.ndarray | None = None  # per wheel, ticks in contact and loaded on end
@@ -181,7 +197,7 @@ class FrictionEstimate:
         if len(self._q) <= self.window or not held.any():
             return out
         v = pin.difference(self.model, self._q[0], q) / (self.window * self.dt)
-        v[self.spin_idx] = self._spin_sum / len(self._spin)
+        v[self.spin_idx] = self._spin.mean()
         vc = (contact_J @ v).reshape(n, 3)
         vt = self._vt = vc - np.sum(vc * normal, axis=1, keepdims=True) * normal
         out[held] = np.linalg.norm(vt[held], axis=1)
@@ -192,9 +208,9 @@ class FrictionEstimate:
         the window's mean commanded tangential force (cosine at most ``-opposition``); all True
         without `opposition` or commanded forces."""
         n = normal.shape[0]
-        if self.opposition is None or not self._force or self._vt is None:
+        if self.opposition is None or not self._force.values or self._vt is None:
             return np.ones(n, bool)
-        f = self._force_sum / len(self._force)
+        f = self._force.mean()
         ft = f - np.sum(f * normal, axis=1, keepdims=True) * normal
         dot = np.sum(self._vt * ft, axis=1)
         return dot <= -self.opposition * np.linalg.norm(self._vt, axis=1) * np.linalg.norm(ft, axis=1) - 1e-12
@@ -217,17 +233,9 @@ class FrictionEstimate:
         tick (a wheel's slip then counts only against them, `opposition`). True when the belief
         was lowered."""
         self._q.append(np.array(q, copy=True))
-        if len(self._spin) == self.window:
-            self._spin_sum = self._spin_sum - self._spin[0]
-        spin = np.array(wheel_spin, dtype=float)
-        self._spin.append(spin)
-        self._spin_sum = self._spin_sum + spin
+        self._spin.push(wheel_spin)
         if force is not None and self.opposition is not None:
-            f = np.array(force, dtype=float).reshape(-1, 3)
-            if len(self._force) == self.window:
-                self._force_sum = self._force_sum - self._force[0]
-            self._force.append(f)
-            self._force_sum = self._force_sum + f
+            self._force.push(np.reshape(force, (-1, 3)))
         contact = np.asarray(contact, bool)
         self._held = np.where(contact, (0 if self._held is None else self._held) + 1, 0)
         if load is not None:
