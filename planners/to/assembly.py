@@ -357,17 +357,40 @@ class AssembledNlp:
             out[i][j] = f
         return [tuple(fns) for fns in out]
 
+    def _ranges(self, which: str) -> list[tuple[int, int]]:
+        """Per group, its (start, end) among the kernel outputs y (``"y"``) or among the local
+        Jacobians' nonzeros (``"jac"``), call by call."""
+        out, start = [], 0
+        for grp in self.groups:
+            size = grp.n * (grp.n_out if which == "y" else grp.jac_sparsity.nnz())
+            out.append((start, start + size))
+            start += size
+        return out
+
+    def _cost_groups(self) -> list[int]:
+        """The groups whose outputs the cost reads (F has a nonzero in their range of y)."""
+        columns = np.asarray(self.F.sparsity().get_col())
+        return [k for k, (a, b) in enumerate(self._ranges("y")) if np.any((columns >= a) & (columns < b))]
+
     def _build_functions(self, compiled: bool) -> tuple[dict, dict]:
         x, p = ca.MX.sym("x", self.n_w), ca.MX.sym("p", 0)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
         kernels = self.local_derivatives(compiled)
         args = [grp.arguments(x) for grp in self.groups]
-        y = ca.vertcat(*(grp.outputs(a) for grp, a in zip(self.groups, args, strict=True)))
-        g = self._g0(x) + ca.mtimes(self.G, y)
-        f = self._f0(x) + ca.mtimes(self.F, y)
-        jac_locals = ca.vertcat(
-            *(ca.vec(jac.map(grp.n)(*a)) for grp, a, (jac, _) in zip(self.groups, args, kernels, strict=True))
-        )
+        outputs = [grp.outputs(a) for grp, a in zip(self.groups, args, strict=True)]
+        g = self._g0(x) + ca.mtimes(self.G, ca.vertcat(*outputs))
+        jacs = [ca.vec(jac.map(grp.n)(*a)) for grp, a, (jac, _) in zip(self.groups, args, kernels, strict=True)]
+        jac_locals = ca.vertcat(*jacs)
+        # the cost and its gradient from the kernels the cost reads (its per-node terms), not
+        # every kernel: IPOPT evaluates them about twice per iteration (`_cost_groups`)
+        cost = self._cost_groups()
+        f = self._f0(x)
+        grad = self._grad0(x)
+        if cost:
+            y_cols = np.concatenate([np.arange(*self._ranges("y")[k]) for k in cost]).tolist()
+            j_cols = np.concatenate([np.arange(*self._ranges("jac")[k]) for k in cost]).tolist()
+            f = f + ca.mtimes(self.F[:, y_cols], ca.vertcat(*(outputs[k] for k in cost)))
+            grad = grad + ca.mtimes(self.M_grad[:, j_cols], ca.vertcat(*(jacs[k] for k in cost)))
         mus, row = [], 0
         mu_all = ca.mtimes(self.G.T, lam_g) + lam_f * self.F.T
         for grp in self.groups:
@@ -383,7 +406,6 @@ class AssembledNlp:
         jac = ca.MX(self.jac_sparsity, ca.mtimes(self.M_jac, jac_locals) + ca.mtimes(self.P_jac, self._jac0(x)))
         hess_nz = ca.mtimes(self.M_hess, hess_locals) + ca.mtimes(self.P_hess, self._hess0(x, lam_f, lam_g))
         jac_g = ca.Function("jac_g", [x, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
-        grad = self._grad0(x) + ca.mtimes(self.M_grad, jac_locals)
         grad_f = ca.Function("grad_f", [x, p], [f, grad], ["x", "p"], ["f", "grad_f_x"])
         hess_lag = ca.Function(
             "hess_lag",
