@@ -80,7 +80,9 @@ def _solve_one(
     reports = result.trajectory.meta["feasibility"]  # the check it passed; then the two usual grids
     for dt in (0.01, 0.04):
         if f"dt_{dt}" not in reports:  # (setdefault would compute the check the plan passed again)
-            reports[f"dt_{dt}"] = feasibility_report(result, dt)
+            # the coarse grid is there for its dynamics (the thesis's check at the points): its
+            # joint speeds after IK would repeat the fine grid's, at 0.3 s of a cold trot plan
+            reports[f"dt_{dt}"] = feasibility_report(result, dt, speeds=None if dt < 0.04 else False)
     fine, coarse = reports[f"dt_{check_dt}"], reports["dt_0.04"]
     # where IPOPT started: the learned start, the gait's heuristic, the nearest shipped reference, or the
     # trajectory given (its file)

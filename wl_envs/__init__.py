@@ -8,16 +8,19 @@ its TO plan, planned on first use and cached; see `wl_envs.reference.resolve_ref
 
 from __future__ import annotations
 
-import gymnasium as gym
-from gymnasium.wrappers import TimeLimit
+from typing import TYPE_CHECKING
 
-from wl_envs.env import WheeledLeggedEnv
+import gymnasium as gym
+
 from wl_envs.errors import ConfigError, PlanningError, TrajectoryFormatError, UnknownNameError, WlEnvsError
 from wl_envs.metrics import RolloutLog, TrackingErrors, tracking_errors
 from wl_envs.robot.params import RobotParams, default_robot_params
 from wl_envs.scenarios import SCENARIOS, Scenario, make_scenario, scenario_names
 from wl_envs.terrain import make_terrain
 from wl_envs.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from wl_envs.env import WheeledLeggedEnv
 
 __version__ = "0.1.0"
 
@@ -51,9 +54,22 @@ def env_id(scenario: str) -> str:
     return f"wl_envs/{scenario}-v0"
 
 
+def __getattr__(name: str):
+    # the env (and MuJoCo with it) is imported on first use: planning needs neither (`wl_envs.lazy`)
+    if name == "WheeledLeggedEnv":
+        from wl_envs.env import WheeledLeggedEnv
+
+        return WheeledLeggedEnv
+    raise AttributeError(f"module 'wl_envs' has no attribute {name!r}")
+
+
 def make_env(scenario: str = "Drive", **kwargs) -> gym.Env:
     """A `WheeledLeggedEnv` wrapped in `TimeLimit` at the end of its reference (the entry point
     of every registered id; the step limit depends on the action mode and duration)."""
+    from gymnasium.wrappers import TimeLimit
+
+    from wl_envs.env import WheeledLeggedEnv
+
     env = WheeledLeggedEnv(scenario, **kwargs)
     return TimeLimit(env, max_episode_steps=env.max_episode_steps)
 

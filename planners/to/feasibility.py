@@ -211,10 +211,13 @@ def _hip_torque(sample: dict, R: np.ndarray, robot, limit: float) -> float:
     return worst_tau
 
 
-def feasibility_report(result, dt: float = 0.01, t0: float = 0.0, start=None) -> dict[str, float]:
+def feasibility_report(
+    result, dt: float = 0.01, t0: float = 0.0, start=None, speeds: bool | None = None
+) -> dict[str, float]:
     """`check` of a `TOResult` on a grid of step `dt` [s] (0.01 s by default) from `t0` [s] to
     its end; `start` ((x, y, z), (roll, pitch, yaw)): the base pose expected at `t0` (default: the
-    scenario's start pose)."""
+    scenario's start pose); `speeds`: check the joint speeds after IK (default: where the TO
+    bounds them; the IK is most of the check's time, 0.3 s of a cold trot plan)."""
     nlp = result.nlp
     n = max(1, round((nlp.T - t0) / dt))
     times = np.linspace(t0, nlp.T, n + 1)
@@ -232,7 +235,7 @@ def feasibility_report(result, dt: float = 0.01, t0: float = 0.0, start=None) ->
         scenario.goal_pose(nlp.robot),
         (nlp.config.box_low, nlp.config.box_high),
         nlp.config.hip_torque_fraction * nlp.robot.leg_torque_limit if "hip_torque" in nlp.config.constraints else None,
-        speeds="joint_speed" in nlp.config.constraints,
+        speeds=("joint_speed" in nlp.config.constraints) if speeds is None else speeds,
         com_B=nlp.com_B,
     )
 

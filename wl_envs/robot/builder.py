@@ -14,23 +14,28 @@ contype 2 / conaffinity 1 for terrain geoms); legs are visual only.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import hashlib
+import json
 import os
 import tempfile
+from importlib import metadata
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from wl_envs.files import atomic_write
+from wl_envs.lazy import LazyModule
 from wl_envs.robot.params import LEGS, RobotParams, disc_inertia, leg_signs, rod_inertia
+
+mujoco = LazyModule("mujoco")  # imported on first use: planning needs no simulator (`wl_envs.lazy`)
 
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 2
 TERRAIN_CONTYPE, TERRAIN_CONAFFINITY = 2, 1
 ROOT_JOINT = "root"
 BASE_BODY = "base"
 
-_GEOM = mujoco.mjtGeom
 _Y_AXIS_QUAT = (np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0)  # rotates a cylinder's z axis onto y
 
 
@@ -39,7 +44,7 @@ def _visual(body, **kwargs):
 
 
 def _limb(body, length: float, radius: float, rgba) -> None:
-    _visual(body, type=_GEOM.mjGEOM_CAPSULE, fromto=[0, 0, 0, 0, 0, -length], size=[radius, 0, 0], rgba=rgba)
+    _visual(body, type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, 0, 0, -length], size=[radius, 0, 0], rgba=rgba)
 
 
 def _link(parent, name, pos, mass, com, inertia, joint, axis, joint_range, params: RobotParams):
@@ -78,7 +83,7 @@ def build_robot_spec(params: RobotParams) -> mujoco.MjSpec:
     half = [s / 2 for s in params.base_size]
     base.add_geom(
         name="base_collision",
-        type=_GEOM.mjGEOM_BOX,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
         size=half,
         rgba=accent,
         contype=ROBOT_CONTYPE,
@@ -106,7 +111,7 @@ def build_robot_spec(params: RobotParams) -> mujoco.MjSpec:
             params.joint_range(leg, "HAA"),
             params,
         )
-        _visual(hip, type=_GEOM.mjGEOM_CAPSULE, fromto=[0, 0, 0, *hfe_pos], size=[r, 0, 0], rgba=dark)
+        _visual(hip, type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *hfe_pos], size=[r, 0, 0], rgba=dark)
         thigh = _link(
             hip,
             f"{leg}_THIGH",
@@ -135,7 +140,7 @@ def build_robot_spec(params: RobotParams) -> mujoco.MjSpec:
         _limb(shank, params.shank_length, 0.6 * r, grey)
         _visual(
             shank,
-            type=_GEOM.mjGEOM_CAPSULE,
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
             fromto=[0, 0, -params.shank_length, 0, sy * params.wheel_offset_y, -params.shank_length],
             size=[0.5 * r, 0, 0],
             rgba=dark,
@@ -156,7 +161,7 @@ def build_robot_spec(params: RobotParams) -> mujoco.MjSpec:
         )
         wheel.add_geom(
             name=f"{leg}_wheel_collision",
-            type=_GEOM.mjGEOM_SPHERE,
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
             size=[params.wheel_radius, 0, 0],
             contype=ROBOT_CONTYPE,
             conaffinity=ROBOT_CONAFFINITY,
@@ -167,14 +172,14 @@ def build_robot_spec(params: RobotParams) -> mujoco.MjSpec:
         )
         _visual(
             wheel,
-            type=_GEOM.mjGEOM_CYLINDER,
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
             quat=list(_Y_AXIS_QUAT),
             size=[params.wheel_radius, params.wheel_width / 2, 0],
             rgba=dark,
         )
         _visual(
             wheel,
-            type=_GEOM.mjGEOM_BOX,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
             size=[0.8 * params.wheel_radius, params.wheel_width / 2 + 0.002, 0.01],
             rgba=accent,
         )  # a spoke, so that spin is visible
@@ -205,17 +210,32 @@ def robot_mjcf(params: RobotParams) -> str:
     return build_robot_spec(params).to_xml()
 
 
+@functools.cache
+def _generator_version() -> str:
+    """A hash of what generates the MJCF besides the parameters: this module's and
+    `wl_envs.robot.params`'s source and MuJoCo's version (read from its metadata: no import)."""
+    from wl_envs.robot import params as params_module
+
+    digest = hashlib.sha256(metadata.version("mujoco").encode())
+    for source in (__file__, params_module.__file__):
+        digest.update(Path(source).read_bytes())
+    return digest.hexdigest()
+
+
 def robot_mjcf_path(params: RobotParams, cache_dir: str | os.PathLike | None = None) -> Path:
-    """Write the robot's MJCF to a file keyed by its content and return the path.
+    """Write the robot's MJCF to a file keyed by what it is generated from and return the path.
 
     Pinocchio's MJCF parser takes a path only, so the file is the handover point between the
-    two models. Written atomically; reused when it exists.
+    two models. The key hashes the parameters, the source of this module and of
+    `wl_envs.robot.params` and MuJoCo's version, so a process that finds the file (a planner,
+    whose pinocchio model is all it needs of the robot) neither builds the spec nor imports
+    MuJoCo (`wl_envs.lazy`). Written atomically; reused when it exists.
     """
-    xml = robot_mjcf(params)
-    digest = hashlib.sha256(xml.encode()).hexdigest()[:16]
+    digest = hashlib.sha256(_generator_version().encode())
+    digest.update(json.dumps(dataclasses.asdict(params), sort_keys=True, default=repr).encode())
     folder = Path(cache_dir) if cache_dir is not None else Path(tempfile.gettempdir()) / "wl_envs_models"
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"robot_{digest}.xml"
+    path = folder / f"robot_{digest.hexdigest()[:16]}.xml"
     if not path.exists():
-        atomic_write(path, xml)
+        atomic_write(path, robot_mjcf(params))
     return path
