@@ -96,3 +96,38 @@ def test_bad_parameters_are_rejected():
         dataclasses.replace(RobotParams(), wheel_radius=-0.1)
     with pytest.raises(ConfigError, match="kfe_range"):
         RobotParams(kfe_range=(0.5, -0.5))
+
+
+def test_the_mjcf_file_is_keyed_by_its_inputs_and_holds_the_generated_model(params, tmp_path):
+    from wl_envs.robot.builder import robot_mjcf
+
+    path = robot_mjcf_path(params, tmp_path)
+    assert path.read_text() == robot_mjcf(params)
+    assert robot_mjcf_path(params, tmp_path) == path  # found again, not rewritten
+    heavier = dataclasses.replace(params, base_mass=params.base_mass + 1.0)
+    other = robot_mjcf_path(heavier, tmp_path)
+    assert other != path
+    assert np.isclose(mujoco.MjModel.from_xml_path(str(other)).body_mass.sum(), params.total_mass + 1.0)
+
+
+def test_a_planning_process_imports_no_simulator(params):
+    """Planning needs the pinocchio model and the terrains, not MuJoCo (`wl_envs.lazy`): a fresh
+    process that imports the planner and builds the robot's pinocchio model never loads it."""
+    import subprocess
+    import sys
+
+    robot_mjcf_path(params)  # the file a planning process finds
+    code = (
+        "import sys, planners.cli, planners.to.solver, wl_envs\n"
+        "from wl_envs.robot.params import default_robot_params\n"
+        "from wl_envs.robot.pin_model import PinRobot\n"
+        "from wl_envs.scenarios import make_scenario\n"
+        "PinRobot.from_params(default_robot_params())\n"
+        "make_scenario('Gap').terrain.height_smooth(1.0, 0.0)\n"
+        "print('mujoco' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stderr
+    import wl_envs  # ... and the env is still there, imported on first use
+
+    assert wl_envs.WheeledLeggedEnv.__name__ == "WheeledLeggedEnv"
