@@ -110,6 +110,29 @@ def _table(rows: list[dict]) -> str:
             f"| {name} | {wall(f)} | {wall(c)} | {wall(h)} | {wall(u)} | {ratio} | {parts} | "
             f"{c.get('iterations', '')} ({h.get('iterations', '')}) | {c.get('status', c.get('error', ''))} |"
         )
+    lines += [
+        "",
+        "Where a cached plan's time goes [s] (`cached`, from the plan's own figures): *rest* is the wall time less "
+        "the parts named, that is the interpreter and its imports, the learned start, the coarse-grid dynamics "
+        "report and writing the file; *functions* IPOPT's calls of the NLP's functions (the assembled derivatives, "
+        "`planners/to/assembly.py`), *IPOPT* the rest of the solve (its linear algebra, MUMPS's factorizations "
+        "most of it).",
+        "",
+        "| scenario | wall | rest | NLP load | IPOPT setup | solve: functions | solve: IPOPT | check | iterations "
+        "| per iteration [ms] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in names:
+        c = by.get((name, "cached"), {})
+        if not (c.get("ok") and "solve_s" in c):
+            continue
+        named = c["build_s"] + c["setup_s"] + c["solve_s"] + c["check_s"]
+        per = 1e3 * c["solve_s"] / max(1, c["iterations"])
+        lines.append(
+            f"| {name} | {c['wall_s']:.2f} | {c['wall_s'] - named:.2f} | {c['build_s']:.2f} | {c['setup_s']:.2f} "
+            f"| {c['function_s']:.2f} | {c['solve_s'] - c['function_s']:.2f} | {c['check_s']:.2f} | "
+            f"{c['iterations']} | {per:.0f} |"
+        )
     cached = [by[(n, "cached")]["wall_s"] for n in names if by.get((n, "cached"), {}).get("ok")]
     if cached:
         within = sum(t <= TOWR_S[1] for t in cached)
