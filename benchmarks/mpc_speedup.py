@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from common import baseline_worktree  # benchmarks/common.py (scripts run from this folder)
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [(s, m) for m in ("srb", "wheels") for s in ("TrotForward", "Gap")]
@@ -73,10 +74,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        subprocess.run(["git", "worktree", "add", "--detach", "-f", str(base), args.baseline], cwd=ROOT,
-                       check=True, capture_output=True)  # fmt: skip
-        try:
+        with baseline_worktree(args.baseline, ROOT, Path(tmp) / "baseline") as base:
             for scenario, model in CASES:
                 runs = {"baseline": [], "this": []}
                 for _ in range(args.rounds):
@@ -93,8 +91,6 @@ def main(argv=None) -> int:
                 row["ratio"] = row["this_median_ms"] / row["baseline_median_ms"]
                 rows.append(row)
                 print(row, flush=True)
-        finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, capture_output=True)
     lines = [
         f"# MPC update time against {args.baseline}, same run, one core",
         "",
