@@ -387,8 +387,9 @@ class AssembledNlp:
         f = self._f0(x)
         grad = self._grad0(x)
         if cost:
-            y_cols = np.concatenate([np.arange(*self._ranges("y")[k]) for k in cost]).tolist()
-            j_cols = np.concatenate([np.arange(*self._ranges("jac")[k]) for k in cost]).tolist()
+            y_ranges, jac_ranges = self._ranges("y"), self._ranges("jac")
+            y_cols = np.concatenate([np.arange(*y_ranges[k]) for k in cost]).tolist()
+            j_cols = np.concatenate([np.arange(*jac_ranges[k]) for k in cost]).tolist()
             f = f + ca.mtimes(self.F[:, y_cols], ca.vertcat(*(outputs[k] for k in cost)))
             grad = grad + ca.mtimes(self.M_grad[:, j_cols], ca.vertcat(*(jacs[k] for k in cost)))
         mus, row = [], 0
