@@ -76,7 +76,7 @@ def _run(args: tuple, runs: Path) -> dict:
     gap_end = base.sim_terrain.gap_end if hasattr(base.sim_terrain, "gap_end") else base.sim_terrain.base.gap_end
     # the hind wheels' planned touchdown after the gap: the end of their last swing
     lifted = ~ref.contact[:, HIND[0]]
-    touchdown = float(ref.t[np.flatnonzero(lifted)[-1] + 1]) if lifted.any() else float("nan")
+    touchdown = float(ref.t[min(np.flatnonzero(lifted)[-1] + 1, len(ref.t) - 1)]) if lifted.any() else float("nan")
     t = log.t[1 : len(errors) + 1]
     k = min(int(np.searchsorted(t, touchdown)), len(t) - 1) if len(t) else 0
     reached = len(t) > 0 and t[-1] >= touchdown
