@@ -4,8 +4,8 @@ Planning touches no simulator: `wl-plan` and the TO load the robot, the terrains
 scenarios, whose modules also build MuJoCo geometry. Importing MuJoCo (with its bundled GLFW)
 was about 0.45 s of a cold `wl-plan` process of 1-2 s on this machine (`import planners.cli`:
 0.93 s, the same imports without MuJoCo 0.47 s). The modules that use MuJoCo only inside
-functions name it through `mujoco = LazyModule("mujoco")`, so only code that builds or runs a
-model imports it.
+functions import `mujoco` from here (a `LazyModule`), so only code that builds or runs a model
+imports it.
 """
 
 from __future__ import annotations
@@ -32,3 +32,8 @@ class LazyModule:
     def __repr__(self) -> str:
         state = "imported" if self.__dict__.get("_module") is not None else "not yet imported"
         return f"<LazyModule {self._name!r}, {state}>"
+
+
+mujoco = LazyModule("mujoco")
+"""MuJoCo, imported on first use (for the modules a planner loads: terrains, the robot's builder
+and index maps)."""

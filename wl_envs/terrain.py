@@ -27,10 +27,8 @@ import casadi as ca
 import numpy as np
 
 from wl_envs.errors import ConfigError, UnknownNameError
-from wl_envs.lazy import LazyModule
+from wl_envs.lazy import mujoco  # imported on first use: planning needs no simulator
 from wl_envs.robot.builder import TERRAIN_CONAFFINITY, TERRAIN_CONTYPE
-
-mujoco = LazyModule("mujoco")  # imported on first use: planning needs no simulator (`wl_envs.lazy`)
 
 TERRAIN_GROUP = 0
 """MuJoCo geom group of terrain geoms (robot geoms use groups 2 and 3)."""

@@ -103,7 +103,8 @@ def test_the_mjcf_file_is_keyed_by_its_inputs_and_holds_the_generated_model(para
 
     path = robot_mjcf_path(params, tmp_path)
     assert path.read_text() == robot_mjcf(params)
-    assert robot_mjcf_path(params, tmp_path) == path  # found again, not rewritten
+    written = path.stat().st_mtime_ns
+    assert robot_mjcf_path(params, tmp_path) == path and path.stat().st_mtime_ns == written  # found, not rewritten
     heavier = dataclasses.replace(params, base_mass=params.base_mass + 1.0)
     other = robot_mjcf_path(heavier, tmp_path)
     assert other != path

@@ -26,10 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from wl_envs.files import atomic_write
-from wl_envs.lazy import LazyModule
+from wl_envs.lazy import mujoco  # imported on first use: planning needs no simulator
 from wl_envs.robot.params import LEGS, RobotParams, disc_inertia, leg_signs, rod_inertia
-
-mujoco = LazyModule("mujoco")  # imported on first use: planning needs no simulator (`wl_envs.lazy`)
 
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 2
 TERRAIN_CONTYPE, TERRAIN_CONAFFINITY = 2, 1

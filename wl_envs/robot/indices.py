@@ -12,11 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from wl_envs.errors import UnknownNameError
-from wl_envs.lazy import LazyModule
+from wl_envs.lazy import mujoco  # imported on first use: planning needs no simulator
 from wl_envs.robot.builder import BASE_BODY, ROOT_JOINT
 from wl_envs.robot.params import JOINTS_PER_LEG, LEG_JOINTS, LEGS, WHEEL_JOINT
-
-mujoco = LazyModule("mujoco")  # imported on first use: planning needs no simulator (`wl_envs.lazy`)
 
 JOINT_NAMES: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS_PER_LEG)
 """The 16 actuated joints in action order."""
