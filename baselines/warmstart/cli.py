@@ -58,6 +58,12 @@ def main(argv=None) -> int:
     common.add_argument("--backend", choices=BACKENDS, default="process")
     g = sub.add_parser("generate", parents=[common], help="solve the TO of N randomized members per family")
     g.add_argument("--n", type=_at_least(1), default=200, help="samples per family (10%% test, 10%% validation)")
+    g.add_argument(
+        "--no-sensitivities",
+        dest="sensitivities",
+        action="store_false",
+        help="skip the goal derivatives (~40%% of the time; `eval` then leaves out the tangent baseline)",
+    )
     t = sub.add_parser("train", parents=[common], help="fit the model; --out is a file (one family) or a folder")
     t.add_argument(
         "--out",
@@ -131,7 +137,8 @@ def _generate(args) -> int:
 
     for name in args.family:
         bar = tqdm(desc=f"{name}", unit="solve")
-        n = generate(name, args.n, args.data, args.backend, args.workers, progress=lambda r, bar=bar: bar.update())
+        n = generate(name, args.n, args.data, args.backend, args.workers, progress=lambda r, bar=bar: bar.update(),
+                     sensitivities=args.sensitivities)  # fmt: skip
         bar.close()
         print(f"{name}: {n} solved now, {args.n} in {args.data / name}")
     return 0
@@ -172,6 +179,8 @@ def _train(args) -> int:
 
 
 def _eval(args) -> int:
+    import pandas as pd
+
     from baselines.warmstart.evaluate import evaluate, summarize
 
     ckpts = {n: _checkpoint_path(args.checkpoint, n, len(args.family) == 1) for n in args.family}
@@ -179,25 +188,46 @@ def _eval(args) -> int:
     samples = evaluate(args.family, args.data, ckpts, args.workers, args.backend, progress=lambda r: bar.update())
     bar.close()
     args.out.mkdir(parents=True, exist_ok=True)
+    samples, meta = _merge(args.out, samples, ckpts)
     samples.to_csv(args.out / "warmstart_eval_samples.csv", index=False, float_format="%.6g")
     overall = summarize(samples)
     overall.to_csv(args.out / "warmstart_eval.csv", index=False, float_format="%.6g")
     by_family = summarize(samples, by_family=True)
     by_family.to_csv(args.out / "warmstart_eval_by_family.csv", index=False, float_format="%.6g")
-    (args.out / "warmstart_eval.json").write_text(
-        json.dumps(
-            {
-                "date": time.strftime("%Y-%m-%d"),
-                "families": args.family,
-                "checkpoints": {k: str(v) for k, v in ckpts.items()},
-            },
-            indent=2,
-        )
-        + "\n"
-    )
-    print(overall.to_string(index=False))
-    print(by_family.to_string(index=False))
+    (args.out / "warmstart_eval.json").write_text(json.dumps(meta, indent=2) + "\n")
+    with pd.option_context("display.width", 200):
+        print(overall.to_string(index=False))
+        print(by_family.to_string(index=False))
     return 0
+
+
+def _merge(out: Path, samples, ckpts: dict):
+    """`samples` merged into the evaluation already in `out` (its other families' rows kept: one
+    family can be re-run, or a new one added, without re-running the rest), and the metadata:
+    the families, their checkpoints and the day each was evaluated."""
+    import pandas as pd
+
+    today = time.strftime("%Y-%m-%d")
+    meta = {"families": [], "checkpoints": {}, "dates": {}}
+    old_csv, old_json = out / "warmstart_eval_samples.csv", out / "warmstart_eval.json"
+    if old_csv.is_file() and old_json.is_file():
+        old = pd.read_csv(old_csv)
+        meta.update({k: v for k, v in json.loads(old_json.read_text()).items() if k in meta})
+        kept = old[~old["family"].isin(list(ckpts))]
+        samples = pd.concat([kept, samples], ignore_index=True).sort_values(["family", "index", "init"],
+                                                                            ignore_index=True)  # fmt: skip
+    for name, path in ckpts.items():
+        meta["checkpoints"][name] = str(path)
+        meta["dates"][name] = today
+    meta["families"] = sorted(samples["family"].unique().tolist())
+    meta["checkpoints"] = {k: meta["checkpoints"][k] for k in meta["families"]}
+    meta["dates"] = {k: meta["dates"].get(k, "") for k in meta["families"]}
+    meta["date"] = max(meta["dates"].values())
+    meta["note"] = (
+        "families evaluated on different days (`dates`): compare iterations across families, not seconds; "
+        "`wl-warmstart eval --family F` re-runs one family and merges it here"
+    )
+    return samples, meta
 
 
 if __name__ == "__main__":

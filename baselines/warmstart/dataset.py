@@ -28,8 +28,10 @@ from wl_envs.trajectory import ARRAY_SHAPES
 SENSITIVITY_KEYS = {"dw_dp": "w", "dlam_g_dp": "lam_g", "dlam_x_dp": "lam_x"}
 
 
-def solve_sample(index: int, family_name: str, out: str) -> dict:
-    """Solve sample `index` of the family from the heuristic initialization and store it."""
+def solve_sample(index: int, family_name: str, out: str, sensitivities: bool = True) -> dict:
+    """Solve sample `index` of the family from the heuristic initialization and store it; with
+    `sensitivities` False, without the goal derivatives (zeros, ``sensitivity_ok`` False: the
+    `tangent` baseline is then not evaluated), which cost 6-7 warm re-solves (~40 % more time)."""
     from planners.to.solver import GOAL_PARAMS, goal_sensitivity, plan
 
     assert PARAMS == GOAL_PARAMS  # the family's parameters are the goal's
@@ -42,12 +44,13 @@ def solve_sample(index: int, family_name: str, out: str) -> dict:
         result = plan(scenario)
         w, stats, traj = result.w, result.stats, result.trajectory
         arrays = {f"traj_{k}": getattr(traj, k) for k in ARRAY_SHAPES}
-        arrays.update(lam_g=result.lam_g, lam_x=result.lam_x, sensitivity_ok=True)
+        arrays.update(lam_g=result.lam_g, lam_x=result.lam_x, sensitivity_ok=sensitivities)
+        zero = np.zeros((result.w.size, 3))
+        sens = {"w": zero, "lam_g": np.zeros((result.lam_g.size, 3)), "lam_x": zero}
         try:
-            sens = goal_sensitivity(result)
+            if sensitivities:
+                sens = goal_sensitivity(result)
         except PlanningError:
-            zero = np.zeros((result.w.size, 3))
-            sens = {"w": zero, "lam_g": np.zeros((result.lam_g.size, 3)), "lam_x": zero}
             arrays["sensitivity_ok"] = False
         arrays.update({key: sens[name].astype(np.float32) for key, name in SENSITIVITY_KEYS.items()})
     except PlanningError as e:
@@ -66,12 +69,20 @@ def solve_sample(index: int, family_name: str, out: str) -> dict:
     return row
 
 
-def generate(family_name: str, n: int, out: Path, backend: str = "process", workers: int = 1, progress=None) -> int:
+def generate(
+    family_name: str,
+    n: int,
+    out: Path,
+    backend: str = "process",
+    workers: int = 1,
+    progress=None,
+    sensitivities: bool = True,
+) -> int:
     """Solve samples 0 .. n-1 that are not stored yet; returns how many were solved now."""
     fam: Family = family(family_name)
     todo = [i for i in range(n) if not (Path(out) / fam.name / f"{i}.npz").exists()]
-    execute(functools.partial(solve_sample, family_name=fam.name, out=str(out)), todo, progress or (lambda r: None),
-            backend, workers)  # fmt: skip
+    fn = functools.partial(solve_sample, family_name=fam.name, out=str(out), sensitivities=sensitivities)
+    execute(fn, todo, progress or (lambda r: None), backend, workers)
     return len(todo)
 
 

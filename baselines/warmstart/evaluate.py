@@ -63,6 +63,8 @@ def initializations(model: WarmStartModel, train: Dataset, params: np.ndarray) -
         "tangent": tangent(train, params),
         "learned_primal": None if learned is None else (learned[0], None, None),
     }
+    if not train.sensitivity_ok.any():  # a dataset generated without derivatives: no tangent
+        del inits["tangent"]
     return inits, {name: name.startswith("learned") and learned is None for name in inits}
 
 
@@ -81,7 +83,7 @@ def evaluate_sample(index: int, family_name: str, data_root: str, checkpoint: st
     except PlanningError:
         pass
     rows = []
-    for name in INITS:
+    for name in (n for n in INITS if n in inits):
         guess = inits[name]
         row = {"family": family_name, "index": index, "init": name, "fallback": fallback[name]}
         w, lam_g, lam_x = guess if guess is not None else (None, None, None)

@@ -113,3 +113,35 @@ class _Fake:
 class _FakeData:
     def part(self, name):
         return list(range(10))
+
+
+def test_eval_merges_a_family_into_the_evaluation_already_written(tmp_path):
+    """`wl-warmstart eval --family F --out results` replaces F's rows and keeps the others', so
+    one family is added or re-run without re-running the rest; the metadata says which day
+    measured which family."""
+    import json
+
+    import pandas as pd
+
+    from baselines.warmstart.cli import _merge
+
+    def rows(family, iterations):
+        return pd.DataFrame(
+            [{"family": family, "index": i, "init": init, "iterations": it}
+             for i in (0, 10) for init, it in zip(("heuristic", "learned"), iterations, strict=True)]
+        )  # fmt: skip
+
+    pd.concat([rows("drive", (24, 9)), rows("trot", (20, 7))]).to_csv(
+        tmp_path / "warmstart_eval_samples.csv", index=False
+    )
+    old = {"families": ["drive", "trot"], "checkpoints": {"drive": "d.npz", "trot": "t.npz"},
+           "dates": {"drive": "2026-12-01", "trot": "2026-12-02"}}  # fmt: skip
+    (tmp_path / "warmstart_eval.json").write_text(json.dumps(old))
+    merged, meta = _merge(tmp_path, pd.concat([rows("trot", (20, 5)), rows("gap", (88, 12))]),
+                          {"trot": "t2.npz", "gap": "g.npz"})  # fmt: skip
+    by = merged.groupby(["family", "init"])["iterations"].median()
+    assert (by["drive", "learned"], by["trot", "learned"], by["gap", "learned"]) == (9, 5, 12)
+    assert len(merged) == 12 and list(merged.columns) == ["family", "index", "init", "iterations"]  # trot replaced
+    assert meta["families"] == ["drive", "gap", "trot"]
+    assert meta["checkpoints"] == {"drive": "d.npz", "gap": "g.npz", "trot": "t2.npz"}
+    assert meta["dates"]["drive"] == "2026-12-01" and meta["dates"]["gap"] == meta["dates"]["trot"] == meta["date"]
