@@ -11,6 +11,7 @@ import wl_envs
 from baselines.bench.conditions import CONDITIONS, REFERENCES
 from baselines.bench.controllers import CONTROLLERS
 from baselines.bench.episode import RESET_NOISE
+from baselines.bench.records import restore
 from baselines.bench.runner import PRESETS, Block, make_tasks, parse_controllers, parse_names, parse_scenarios, run
 from baselines.executor import BACKENDS
 from wl_envs.errors import PlanningError, WlEnvsError
@@ -55,6 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel episodes")
     parser.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     parser.add_argument("--fresh", action="store_true", help="discard the episodes already recorded in OUT")
+    parser.add_argument(
+        "--restore",
+        type=Path,
+        default=None,
+        metavar="RESULTS",
+        help="first seed OUT with the episodes (and figures) published in RESULTS (e.g. results/), so that "
+        "the run adds only the tasks the committed table lacks",
+    )
     parser.add_argument("--no-figures", action="store_true", help="skip the per-episode figures (seed 0)")
     parser.add_argument("--videos", action=argparse.BooleanOptionalAction, default=None,
                         help="GIF of the expert, seed 0, nominal and hardware (default: with --full)")  # fmt: skip
@@ -113,6 +122,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.publish is not None and args.publish.resolve() == out.resolve():
         parser.error("--publish must name another folder than --out (the run directory keeps its episodes)")
     videos = args.videos if args.videos is not None else preset == "full"
+    if args.restore is not None:
+        if args.fresh:
+            parser.error("--restore and --fresh contradict each other: --fresh discards what --restore brings")
+        try:
+            restored = restore(args.restore, out)
+        except WlEnvsError as e:
+            parser.error(str(e))
+        print(f"wl-bench: restored {restored} episodes from {args.restore / 'episodes.parquet'} into {out}")
     tasks = make_tasks(scenarios, controllers, blocks)
     try:
         _, failed = run(

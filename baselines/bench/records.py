@@ -93,3 +93,43 @@ def write_episodes(df: pd.DataFrame, out: Path) -> None:
         atomic_write(out / "episodes.parquet", buffer.getvalue())
     except ImportError:
         pass
+
+
+def restore(results: Path, out: Path) -> int:
+    """Seed ``out`` from a published results folder, so that a run adds tasks to a committed table
+    without re-running it (``wl-bench --restore results``): one episode file per row of
+    ``results/episodes.parquet`` (the run directory's ``episodes/`` is not committed; the parquet
+    holds every row's fields at full precision, and a field the row did not fill as NaN or null,
+    as the episode wrote it), and the published figures and videos, which a later ``--publish``
+    would otherwise remove. An episode file already in ``out`` is kept (it is the newer).
+    Returns the number of rows written. Raises `ConfigError` where ``results`` holds no parquet."""
+    from wl_envs.errors import ConfigError
+
+    source = Path(results) / "episodes.parquet"
+    if not source.is_file():
+        raise ConfigError(f"--restore {results}: no {source.name} there (a folder written by `wl-bench --publish`)")
+    df = pd.read_parquet(source)
+    episodes = Path(out) / "episodes"
+    episodes.mkdir(parents=True, exist_ok=True)
+    written = 0
+    for record in df.to_dict("records"):
+        row = {k: _plain(v) for k, v in record.items()}
+        row["seed"] = int(row["seed"])
+        path = episodes / ("__".join(str(row[k]) for k in KEY) + ".json")
+        if not path.exists():
+            atomic_write(path, json.dumps(row) + "\n")
+            written += 1
+    for folder in ("figures", "videos"):
+        src = Path(results) / folder
+        if src.is_dir():
+            for file in src.rglob("*"):
+                dst = Path(out) / folder / file.relative_to(src)
+                if file.is_file() and not dst.exists():
+                    dst.parent.mkdir(parents=True, exist_ok=True)
+                    dst.write_bytes(file.read_bytes())
+    return written
+
+
+def _plain(value):
+    """A parquet cell as the JSON type the episode wrote (numpy scalars to Python's)."""
+    return value.item() if hasattr(value, "item") else value

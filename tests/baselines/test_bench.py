@@ -53,8 +53,15 @@ def test_writes_episodes_tables_and_resumes(tmp_path, capsys):
     meta = json.loads((out / "run.json").read_text())
     assert {"mujoco", "casadi", "pinocchio", "osqp", "gymnasium", "numpy"} <= set(meta["versions"])
     capsys.readouterr()
-    assert main([*SMALL, "--workers", "1", "--out", str(out)]) == 0
+    assert main([*SMALL, "--workers", "1", "--out", str(out), "--publish", str(tmp_path / "results")]) == 0
     assert "0 episodes to run, 4 already" in capsys.readouterr().out
+    # a new run directory seeded from the published folder has every episode: nothing runs again,
+    # and its tables are the published ones to the byte
+    again = tmp_path / "again"
+    assert main([*SMALL, "--workers", "1", "--out", str(again), "--restore", str(tmp_path / "results")]) == 0
+    assert "restored 4 episodes" in (text := capsys.readouterr().out) and "0 episodes to run, 4 already" in text
+    for name in ("episodes.csv", "tracking_table.md", "cells.csv", "paired_differences.csv", "timing_table.md"):
+        assert (again / name).read_bytes() == (tmp_path / "results" / name).read_bytes(), name
 
 
 def test_a_crashing_task_is_recorded_and_the_rest_go_on(tmp_path, monkeypatch):
@@ -320,6 +327,8 @@ def test_ctrl_c_stops_within_seconds_with_tables_that_match_the_episodes(tmp_pat
         (["--workers", "0"], "--workers must be >= 1, got 0"),
         (["--reset-noise", "-1"], "--reset-noise must be in [0, 0.1]"),
         (["--address", "ray://x"], "--address is for --backend ray"),
+        (["--restore", "/nonexistent"], "--restore /nonexistent: no episodes.parquet there"),
+        (["--restore", "results", "--fresh"], "--restore and --fresh contradict each other"),
     ],
 )
 def test_bad_arguments_are_rejected_before_any_episode(argv, message, tmp_path, capsys, monkeypatch):
