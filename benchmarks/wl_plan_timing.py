@@ -148,17 +148,30 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated names (default: all)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default results/)")
+    parser.add_argument(
+        "--modes",
+        default=",".join(MODES),
+        help=f"comma-separated, of {', '.join(MODES)} (default: all; the cached modes need their cache: "
+        "`first` runs before them all the same, its row left out)",
+    )
     args = parser.parse_args(argv)
     names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
         parser.error(f"unknown scenario(s) {unknown}; valid: {', '.join(SCENARIOS)}")
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    if not modes or any(m not in MODES for m in modes):
+        parser.error(f"--modes {args.modes!r}: give a comma list of {', '.join(MODES)}")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             cache = Path(tmp) / f"cache_{name}"
             for mode in MODES:
+                if mode not in modes and not (mode == "first" and {"cached", "cached_heuristic"} & set(modes)):
+                    continue
                 row = _run(name, cache, Path(tmp), mode)
+                if mode not in modes:
+                    continue
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     result = {"towr_s": TOWR_S, "rows": rows}
