@@ -10,6 +10,10 @@ and from each candidate initialization --
   tangent_w       the tangent decision vector, multipliers as `learned`
   learned_primal  the learned decision vector alone (no multipliers)
 and, with ``--dense`` where the dataset holds 2n samples, `learned` trained on 2n instead of n.
+``heuristic`` is the dataset's own solve (from the heuristic, or from a shipped plan where that
+failed: `baselines.warmstart.dataset.solve_sample`); a start whose solve fails counts as infinite
+iterations in the medians. Datasets without derivatives (``generate --no-sensitivities``) skip
+the tangent candidates; ``--inits`` names the candidates to solve from.
 
 Needs a dataset (``wl-warmstart generate --n 100``, or ``--n 200`` for ``--dense``). Writes
 ``results/warmstart_selection_<family>.json``. Run from ``benchmarks/``:
@@ -30,6 +34,7 @@ from baselines.warmstart.evaluate import nearest, tangent
 from baselines.warmstart.families import family
 from baselines.warmstart.model import WarmStartModel
 from planners.to.solver import plan
+from wl_envs.errors import PlanningError
 
 
 def main(argv=None) -> int:
@@ -39,13 +44,15 @@ def main(argv=None) -> int:
     parser.add_argument("--n", type=int, default=100, help="use samples 0 .. n-1 (default 100)")
     parser.add_argument("--dense", action="store_true", help="also train on samples 0 .. 2n-1")
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "results")
+    parser.add_argument("--inits", default=None, help="comma list of the candidates to solve from (default: all)")
     args = parser.parse_args(argv)
     fam = family(args.family)
     full = load(args.family, args.data)
     data = full.subset(full.index < args.n)
     train, val = data.part("train"), data.part("val")
+    chosen = None if args.inits is None else set(args.inits.split(","))
     model, _ = WarmStartModel.fit(train, val)
-    pca, _ = WarmStartModel.fit(train, val, n_components=8)
+    pca = WarmStartModel.fit(train, val, n_components=8)[0] if chosen is None or "pca8" in chosen else None
     dense = None
     if args.dense:
         big = full.subset(full.index < 2 * args.n)
@@ -59,20 +66,28 @@ def main(argv=None) -> int:
         inits = {
             "learned": (w, model.multipliers(params)),
             "learned_k1": (w, model.multipliers(params, k=1)),
-            "pca8": (pca.predict(params), model.multipliers(params)),
+            "pca8": (pca.predict(params), model.multipliers(params)) if pca is not None else None,
             "nearest": (near_w, near_lam),
-            "tangent": (tan_w, tan_lam),
-            "tangent_w": (tan_w, model.multipliers(params)),
+            "tangent": (tan_w, tan_lam) if train.sensitivity_ok.any() else None,
+            "tangent_w": (tan_w, model.multipliers(params)) if train.sensitivity_ok.any() else None,
             "learned_primal": (w, None),
         }
         if dense is not None:
             inits["learned_dense"] = (dense.predict(params), dense.multipliers(params))
+        # the dataset's own solve: from the heuristic, or where that failed from a shipped plan
         row = {"index": int(val.index[j]), "heuristic": int(val.iterations[j])}
-        for name, (guess, lam) in inits.items():
-            row[name] = plan(scenario, initial_guess=guess, multipliers=lam).stats["iterations"]
+        for name, start in inits.items():
+            if start is None or (chosen is not None and name not in chosen):
+                continue
+            try:
+                row[name] = plan(scenario, initial_guess=start[0], multipliers=start[1]).stats["iterations"]
+            except PlanningError as e:  # not a plan: counted as a failure, its iterations kept apart
+                row[name] = None
+                row[f"{name}_failed"] = f"{e.status} after {e.stats.get('iterations')}"
         print(row, flush=True)
         rows.append(row)
-    median = {k: float(np.median([r[k] for r in rows])) for k in rows[0] if k != "index"}
+    keys = [k for k in rows[0] if k != "index" and not k.endswith("_failed")]
+    median = {k: float(np.median([r[k] if r[k] is not None else np.inf for r in rows])) for k in keys}
     print("median:", median)
     out = {"family": args.family, "n_train": len(train), "n_val": len(val), "rows": rows, "median": median,
            "date": time.strftime("%Y-%m-%d")}  # fmt: skip

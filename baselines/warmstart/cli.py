@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from baselines.executor import BACKENDS
 from baselines.warmstart.families import FAMILIES
-from baselines.warmstart.inference import SUFFIX
+from baselines.warmstart.inference import PREDICTORS, SUFFIX
 from wl_envs.errors import WlEnvsError
 from wl_envs.files import check_writable
 
@@ -74,6 +74,13 @@ def main(argv=None) -> int:
     )
     t.add_argument("--components", type=_at_least(0), default=0, help="PCA components (default 0: the direct MLP)")
     t.add_argument("--epochs", type=_at_least(1), default=3000)
+    t.add_argument(
+        "--predictor",
+        choices=PREDICTORS,
+        default="mlp",
+        help="what predicts the decision vector: the network (default) or the nearest training sample's solution "
+        "with its multipliers (baselines.warmstart.inference.PREDICTORS)",
+    )
     e = sub.add_parser(
         "eval",
         parents=[common],
@@ -164,7 +171,8 @@ def _train(args) -> int:
                 f"{name}: only {len(train)} training samples in {args.data / name}; run generate first", file=sys.stderr
             )
             return 2
-        model, hist = WarmStartModel.fit(train, val, n_components=args.components, epochs=args.epochs)
+        model, hist = WarmStartModel.fit(train, val, n_components=args.components, epochs=args.epochs,
+                                         predictor=args.predictor)  # fmt: skip
         other = 8 if args.components == 0 else 0
         _, hist_other = WarmStartModel.fit(train, val, n_components=other, epochs=args.epochs)
         path = model.save(_checkpoint_path(args.out, name, len(args.family) == 1))
@@ -173,6 +181,7 @@ def _train(args) -> int:
             f"{hist['val_loss_init']:.3f} at init -> {hist['val_loss']:.4f} "
             f"(PCA floor {hist['pca_floor_val_loss']:.4f}); "
             f"with {other or 'no'} PCA components instead: {hist_other['val_loss']:.4f}; "
+            f"{args.predictor} predictor: {hist['predictor_val_loss']:.4f}; "
             f"{hist['train_time_s']:.1f} s; saved {path}"
         )
     return 0

@@ -3,7 +3,8 @@
 One sample per file, ``DIR/<family>/<index>.npz`` (written atomically; a rerun skips what exists):
 ``params`` (3,), ``w`` (the solution's decision vector, or IPOPT's last iterate when it failed),
 ``lam_g`` and ``lam_x`` (its constraint and bound multipliers; empty when it failed),
-``success``, ``iterations``, ``solve_time_s``, ``status``, the derivatives of the solution and
+``success`` (solved and passing the fine-grid check), ``iterations``, ``solve_time_s``, ``status``,
+``initial_guess`` (the start of the plan kept), the derivatives of the solution and
 its multipliers with respect to the parameters (``dw_dp`` (nw, 3), ``dlam_g_dp``, ``dlam_x_dp``,
 float32, from `planners.to.solver.goal_sensitivity`; ``sensitivity_ok`` False and zeros where a
 re-solve failed), and the solution's Trajectory arrays (``traj_*``). Splits follow the sample index
@@ -12,6 +13,7 @@ re-solve failed), and the solution's Trajectory arrays (``traj_*``). Splits foll
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -24,15 +26,22 @@ from wl_envs.errors import ConfigError, PlanningError
 from wl_envs.files import atomic_savez
 from wl_envs.trajectory import ARRAY_SHAPES
 
+DATASET_CPU_TIME_S = 600.0
+"""IPOPT's CPU-time cap for a dataset solve [s]: 10x the planner's, so that the iteration cap ends
+a solve, whatever the machine's speed."""
+
 # stored derivative -> the key of `planners.to.solver.goal_sensitivity`'s result
 SENSITIVITY_KEYS = {"dw_dp": "w", "dlam_g_dp": "lam_g", "dlam_x_dp": "lam_x"}
 
 
 def solve_sample(index: int, family_name: str, out: str, sensitivities: bool = True) -> dict:
-    """Solve sample `index` of the family from the heuristic initialization and store it; with
+    """Solve sample `index` of the family as the on-demand planner does without a learned start
+    (`planners.to.solver.plan_with_fallback`: from the heuristic initialization, else from the
+    shipped plans; ``initial_guess`` says which) and store it; with
     `sensitivities` False, without the goal derivatives (zeros, ``sensitivity_ok`` False: the
     `tangent` baseline is then not evaluated), which cost 6-7 warm re-solves (~40 % more time)."""
-    from planners.to.solver import GOAL_PARAMS, goal_sensitivity, plan
+    from planners.to.formulation import TOConfig
+    from planners.to.solver import GOAL_PARAMS, goal_sensitivity, plan_with_fallback
 
     assert PARAMS == GOAL_PARAMS  # the family's parameters are the goal's
 
@@ -41,7 +50,11 @@ def solve_sample(index: int, family_name: str, out: str, sensitivities: bool = T
     scenario = fam.scenario(params)
     row = {"index": index, "family": family_name}
     try:
-        result = plan(scenario)
+        # the heuristic start, else the shipped plans' (a gap or a stair the heuristic misses),
+        # never a learned one: the dataset is what the learned start is trained on; bounded by
+        # the iteration cap, not by CPU time (a loaded machine stopped Gap members at 60 s)
+        config = dataclasses.replace(TOConfig(), max_cpu_time=DATASET_CPU_TIME_S)
+        result = plan_with_fallback(scenario, config=config, learned=False)
         w, stats, traj = result.w, result.stats, result.trajectory
         arrays = {f"traj_{k}": getattr(traj, k) for k in ARRAY_SHAPES}
         arrays.update(lam_g=result.lam_g, lam_x=result.lam_x, sensitivity_ok=sensitivities)
@@ -53,8 +66,9 @@ def solve_sample(index: int, family_name: str, out: str, sensitivities: bool = T
         except PlanningError:
             arrays["sensitivity_ok"] = False
         arrays.update({key: sens[name].astype(np.float32) for key, name in SENSITIVITY_KEYS.items()})
-    except PlanningError as e:
-        w, stats, arrays = e.last_iterate, e.stats, {"lam_g": np.zeros(0), "lam_x": np.zeros(0)}
+    except PlanningError as e:  # IPOPT failed, or its plan failed the fine-grid check: not a sample
+        w, arrays = e.last_iterate, {"lam_g": np.zeros(0), "lam_x": np.zeros(0)}
+        stats = {**e.stats, "success": False, "status": str(e.stats.get("status") or e.status or "")}
     atomic_savez(
         Path(out) / family_name / f"{index}.npz",
         params=params,
@@ -63,6 +77,7 @@ def solve_sample(index: int, family_name: str, out: str, sensitivities: bool = T
         iterations=int(stats.get("iterations", -1)),
         solve_time_s=float(stats.get("solve_time_s", np.nan)),
         status=str(stats.get("status", "")),
+        initial_guess=str(stats.get("initial_guess", "heuristic")),
         **arrays,
     )
     row.update(success=bool(stats.get("success", False)), iterations=int(stats.get("iterations", -1)))

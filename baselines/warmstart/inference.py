@@ -40,17 +40,40 @@ def read_checkpoint(path: str | Path) -> dict:
     return out
 
 
+PREDICTORS = ("mlp", "nearest")
+"""What a checkpoint predicts the decision vector with (its ``meta["predictor"]``): ``mlp``, the
+network (multipliers from the memory's `K_MULTIPLIERS` nearest samples); ``nearest``, the memory
+of motion itself: the nearest training sample's solution and its own multipliers, a consistent
+primal-dual pair. The network averages solutions, which is right where they vary smoothly with
+the goal (the flat families) and wrong where nearby goals end in different optima (the slope,
+gap and stair families: on the registered Slope 68 IPOPT iterations from the network's guess, 7
+from the nearest sample's, 50 from the heuristic). Chosen per family on its validation members
+(`benchmarks/warmstart_selection.py`)."""
+
+
 class LearnedStart:
     """A trained warm-start model's predictions, in numpy (see the module docstring).
 
     `stats`: p_mean, p_std, w_mean, w_std, basis (k, nw; empty for the direct MLP), c_std (k,),
-    memory_params (n, 3), memory_lam (n, ng + nw). `layers`: the MLP's [(weight, bias), ...]."""
+    memory_params (n, 3), memory_lam (n, ng + nw), and for the ``nearest`` predictor memory_w
+    (n, nw), the training solutions. `layers`: the MLP's [(weight, bias), ...]."""
 
     def __init__(self, family_name: str, stats: dict, meta: dict, layers: list[tuple[np.ndarray, np.ndarray]]):
         self.family = family(family_name)
         self.stats = stats
         self.meta = meta
         self.layers = layers
+
+    @property
+    def predictor(self) -> str:
+        return self.meta.get("predictor", "mlp")
+
+    def _nearest(self, params: np.ndarray) -> np.ndarray:
+        """The memory's samples by distance to each of `params` (n, 3), in standardized
+        parameters: (n, memory size) indices, nearest first."""
+        s = self.stats
+        d = np.linalg.norm((s["memory_params"][None] - np.atleast_2d(params)[:, None]) / s["p_std"], axis=2)
+        return np.argsort(d, axis=1, kind="stable")
 
     @classmethod
     def load(cls, path: str | Path) -> LearnedStart:
@@ -74,6 +97,8 @@ class LearnedStart:
 
     def predict_batch(self, params: np.ndarray) -> np.ndarray:
         s = self.stats
+        if self.predictor == "nearest":
+            return s["memory_w"][self._nearest(params)[:, 0]].astype(float)
         return self._decode(self._coefficients((np.atleast_2d(params) - s["p_mean"]) / s["p_std"]))
 
     def predict(self, params: np.ndarray, margin: float = 0.1) -> np.ndarray | None:
@@ -87,12 +112,14 @@ class LearnedStart:
         w = self.predict_batch(params)[0]
         return w if np.all(np.isfinite(w)) else None
 
-    def multipliers(self, params: np.ndarray, k: int = K_MULTIPLIERS) -> tuple[np.ndarray, np.ndarray]:
+    def multipliers(self, params: np.ndarray, k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(lam_g, lam_x) for `params`: the memory's `k` nearest training samples (standardized
-        parameters), inverse-distance weighted."""
+        parameters), inverse-distance weighted; `k` defaults to `K_MULTIPLIERS` for the ``mlp``
+        predictor and 1 for ``nearest`` (the sample's own multipliers)."""
         s = self.stats
+        k = k if k is not None else (1 if self.predictor == "nearest" else K_MULTIPLIERS)
         d = np.linalg.norm((s["memory_params"] - np.asarray(params, float)) / s["p_std"], axis=1)
-        near = np.argsort(d)[:k]
+        near = np.argsort(d, kind="stable")[:k]
         weight = 1.0 / (d[near] + 1e-9)
         lam = (weight / weight.sum()) @ s["memory_lam"][near].astype(float)
         ng = lam.size - s["w_mean"].size

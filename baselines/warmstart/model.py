@@ -48,7 +48,14 @@ import torch
 from torch import nn
 
 from baselines.warmstart.dataset import Dataset
-from baselines.warmstart.inference import K_MULTIPLIERS, LearnedStart, read_checkpoint, shipped_checkpoint
+from baselines.warmstart.inference import (
+    K_MULTIPLIERS,
+    PREDICTORS,
+    LearnedStart,
+    read_checkpoint,
+    shipped_checkpoint,
+)
+from wl_envs.errors import UnknownNameError
 from wl_envs.files import atomic_savez
 
 __all__ = ["K_MULTIPLIERS", "WarmStartModel", "shipped_checkpoint"]
@@ -88,10 +95,15 @@ class WarmStartModel(LearnedStart):
         hidden: int = 128,
         weight_decay: float = 1e-4,
         seed: int = 0,
+        predictor: str = "mlp",
     ) -> tuple[WarmStartModel, dict]:
         """Train on `train`, report the loss on `val` (mean squared error of the standardized
         decision vector) at initialization and after training. ``n_components=0`` trains the
-        direct MLP (no PCA, the default). Returns (model, history)."""
+        direct MLP (no PCA, the default). `predictor` (`inference.PREDICTORS`): ``nearest`` also
+        keeps the training solutions and predicts with them (the network is trained all the
+        same, its loss in the history). Returns (model, history)."""
+        if predictor not in PREDICTORS:
+            raise UnknownNameError("predictor", predictor, PREDICTORS)
         torch.manual_seed(seed)
         P, W = train.params, train.w
         p_mean, p_std = P.mean(0), P.std(0) + 1e-9
@@ -109,6 +121,8 @@ class WarmStartModel(LearnedStart):
         # the multiplier memory: the training samples' parameters and multipliers [lam_g, lam_x]
         stats["memory_params"] = P.copy()
         stats["memory_lam"] = np.concatenate([train.lam_g, train.lam_x], axis=1).astype(np.float32)
+        if predictor == "nearest":
+            stats["memory_w"] = W.copy()
         net = _Mlp(P.shape[1], k, hidden)
         model = cls(train.family, stats, net, {})
         x = torch.tensor((P - p_mean) / p_std, dtype=torch.float32)
@@ -124,6 +138,8 @@ class WarmStartModel(LearnedStart):
             if epoch % 100 == 0 or epoch == epochs - 1:
                 history["train_loss"].append((epoch, loss.item()))
         history["val_loss"] = model.val_loss(val)
+        model.meta = {"predictor": predictor}
+        history["predictor_val_loss"] = model.val_loss(val)
         history["pca_floor_val_loss"] = model.val_loss(val, pca_only=True)
         history["train_time_s"] = time.perf_counter() - t0
         model.meta = {
@@ -135,7 +151,9 @@ class WarmStartModel(LearnedStart):
             "hidden": hidden,
             "layout_size": int(W.shape[1]),
             "n_constraints": int(train.lam_g.shape[1]),
+            "predictor": predictor,
             "val_loss": history["val_loss"],
+            "predictor_val_loss": history["predictor_val_loss"],
             "val_loss_init": history["val_loss_init"],
             "torch": torch.__version__,
             "created": time.strftime("%Y-%m-%d %H:%M:%S"),
