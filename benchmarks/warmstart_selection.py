@@ -87,9 +87,12 @@ def main(argv=None) -> int:
         print(row, flush=True)
         rows.append(row)
     keys = [k for k in rows[0] if k != "index" and not k.endswith("_failed")]
-    median = {k: float(np.median([r[k] if r[k] is not None else np.inf for r in rows])) for k in keys}
-    print("median:", median)
-    out = {"family": args.family, "n_train": len(train), "n_val": len(val), "rows": rows, "median": median,
+    summary = {
+        name: {k: float(fn([r[k] if r[k] is not None else np.inf for r in rows])) for k in keys}
+        for name, fn in (("median", np.median), ("mean", np.mean), ("max", np.max))
+    }
+    print(summary)
+    out = {"family": args.family, "n_train": len(train), "n_val": len(val), "rows": rows, **summary,
            "date": time.strftime("%Y-%m-%d")}  # fmt: skip
     if dense is not None:
         out["n_train_dense"] = dense.meta["n_train"]

@@ -17,8 +17,9 @@ Each scenario is planned by a new ``python -m planners.cli <name>`` process (one
 The process's own figures (build, IPOPT setup, solve, iterations) come from the plan it saves.
 TOWR (the thesis's C++ TO) solved comparable motions on this machine in 0.6-1.7 s.
 
-Writes ``results/wl_plan_timing.{json,md}``. Run: ``python benchmarks/wl_plan_timing.py
-[--scenarios A,B]`` (about 15 minutes for all).
+Writes ``results/wl_plan_timing.{json,md}`` (``--name`` another stem). Run: ``python
+benchmarks/wl_plan_timing.py [--scenarios A,B] [--modes cached,cached_heuristic]`` (about 15
+minutes for all).
 """
 
 from __future__ import annotations
@@ -154,6 +155,7 @@ def main(argv: list[str] | None = None) -> dict:
         help=f"comma-separated, of {', '.join(MODES)} (default: all; the cached modes need their cache: "
         "`first` runs before them all the same, its row left out)",
     )
+    parser.add_argument("--name", default="wl_plan_timing", help="the output files' stem (default wl_plan_timing)")
     args = parser.parse_args(argv)
     names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
     unknown = [n for n in names if n not in SCENARIOS]
@@ -176,8 +178,8 @@ def main(argv: list[str] | None = None) -> dict:
                 print(json.dumps(row), flush=True)
     result = {"towr_s": TOWR_S, "rows": rows}
     args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write(args.out / "wl_plan_timing.json", json.dumps(result, indent=1) + "\n")
-    atomic_write(args.out / "wl_plan_timing.md", _table(rows))
+    atomic_write(args.out / f"{args.name}.json", json.dumps(result, indent=1) + "\n")
+    atomic_write(args.out / f"{args.name}.md", _table(rows))
     print(_table(rows))
     return result
 
