@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import logging
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -25,6 +26,8 @@ from baselines.warmstart.families import PARAMS, Family, family, split_of
 from wl_envs.errors import ConfigError, PlanningError
 from wl_envs.files import atomic_savez
 from wl_envs.trajectory import ARRAY_SHAPES
+
+log = logging.getLogger("baselines.warmstart")
 
 DATASET_CPU_TIME_S = 600.0
 """IPOPT's CPU-time cap for a dataset solve [s]: 10x the planner's, so that the iteration cap ends
@@ -145,14 +148,28 @@ class Dataset:
 
 
 def load(family_name: str, root: Path) -> Dataset:
-    """The successful samples stored under ``root/<family>/`` (an empty Dataset when none).
+    """The successful samples stored under ``root/<family>/`` (an empty Dataset when none) of
+    the layout a learned start predicts, the heuristic start's: a plan from a shipped start
+    solves an NLP whose schedule comes from that plan's contact flags, of another size on the
+    SlopeTrot (1,720 or 1,672 variables against 1,612), and is left out, logged.
     Raises `ConfigError` for a sample stored before the sensitivities were (regenerate it)."""
     files = sorted((Path(root) / family_name).glob("*.npz"), key=lambda p: int(p.stem))
-    rows = []
+    sizes = {}
     for p in files:
         with np.load(p) as z:
-            if not bool(z["success"]):
-                continue
+            if bool(z["success"]):
+                sizes[p] = (int(z["w"].size), str(z["initial_guess"]) if "initial_guess" in z else "heuristic")
+    heuristic = {n for n, start in sizes.values() if start == "heuristic"}
+    layout = max(heuristic or {n for n, _ in sizes.values()} or {0})
+    dropped = [p for p, (n, _) in sizes.items() if n != layout]
+    if dropped:
+        log.info("%s: %d of %d solved samples have another layout than the heuristic start's %d variables "
+                 "(solved from a shipped plan): left out", family_name, len(dropped), len(sizes), layout)  # fmt: skip
+    rows = []
+    for p in files:
+        if p not in sizes or p in dropped:
+            continue
+        with np.load(p) as z:
             if "dw_dp" not in z:
                 raise ConfigError(
                     f"{p} has no sensitivities (a dataset from before they were stored): delete it, or the "

@@ -45,10 +45,11 @@ PREDICTORS = ("mlp", "nearest")
 network (multipliers from the memory's `K_MULTIPLIERS` nearest samples); ``nearest``, the memory
 of motion itself: the nearest training sample's solution and its own multipliers, a consistent
 primal-dual pair. The network averages solutions, which is right where they vary smoothly with
-the goal (the flat families) and wrong where nearby goals end in different optima (the slope,
-gap and stair families: on the registered Slope 68 IPOPT iterations from the network's guess, 7
-from the nearest sample's, 50 from the heuristic). Chosen per family on its validation members
-(`benchmarks/warmstart_selection.py`)."""
+the goal (the flat families) and wrong where nearby goals end in different optima (the slope
+family: on the registered Slope 68 IPOPT iterations from the network's guess, 7 from the nearest
+sample's, 50 from the heuristic; on its 5 validation members 13 / 15 median, 20 / 12.4 mean and
+38 / 20 at worst, `results/warmstart_selection_slope.json`). Chosen per family on its validation
+members (`benchmarks/warmstart_selection.py`)."""
 
 
 class LearnedStart:
