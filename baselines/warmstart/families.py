@@ -1,7 +1,15 @@
 """Scenario families: a registered scenario (terrain, gait, duration) with randomized goal pose.
 
 The NLP of every member of a family has one structure (the start and goal enter through bounds),
-so one decision-vector layout serves the whole family and IPOPT's setup is shared.
+so one decision-vector layout serves the whole family and IPOPT's setup is shared: the periodic
+gaits (drive, trot, pace, walk), on flat ground, the ramps and the rough ground.
+
+The gap and the stair have no family: their contact schedule follows the goal (each wheel swings
+where its planned path crosses the terrain feature, `wl_envs.gaits.terrain_schedule`), and the
+schedule sets the NLP's layout. Gap members with goals 1.90-2.19 m ahead had 1,580, 1,604 or 1,628
+variables (20 solved, exploratory): a model of one decision vector cannot serve them. That needs a
+layout-free start (a trajectory, projected onto each member's NLP) or a schedule that does not
+move with the goal.
 """
 
 from __future__ import annotations
@@ -71,6 +79,9 @@ FAMILIES: dict[str, Family] = {
         Family("trot", "TrotForward", ((0.8, 1.5), (-0.6, 0.6), (-0.9, 0.9))),
         Family("pace", "PaceForward", ((0.8, 1.5), (-0.3, 0.3), (-0.5, 0.5))),
         Family("walk", "OverlapWalkCurve", ((0.8, 1.2), (0.2, 0.6), (0.4, 0.8))),
+        Family("slope", "Slope", ((2.1, 2.5), (-0.1, 0.1), (-0.15, 0.15))),
+        Family("slope_trot", "SlopeTrot", ((1.5, 1.7), (-0.1, 0.1), (-0.15, 0.15))),
+        Family("rough", "Rough", ((0.9, 1.5), (-0.2, 0.2), (-0.3, 0.3))),
     )
 }
 

@@ -14,7 +14,8 @@ from baselines.warmstart.families import FAMILIES, Family, family_of, split_of  
 from baselines.warmstart.inference import LearnedStart  # noqa: E402
 from baselines.warmstart.model import WarmStartModel  # noqa: E402
 from planners.to.solver import plan, plan_with_fallback  # noqa: E402
-from wl_envs.scenarios import SCENARIOS  # noqa: E402
+from wl_envs.errors import UnknownNameError  # noqa: E402
+from wl_envs.scenarios import SCENARIOS, make_scenario  # noqa: E402
 
 # a narrow flat-drive family around the registered Drive (goal (2, 0, 0)): a handful of solves
 TINY = Family("drive_tiny", "Drive", ((1.8, 2.2), (-0.1, 0.1), (-0.1, 0.1)))
@@ -42,7 +43,13 @@ def test_splits_and_families():
     assert family_of(SCENARIOS["Drive"]) is FAMILIES["drive"]
     assert family_of(SCENARIOS["PaceForward"]) is FAMILIES["pace"]
     assert family_of(SCENARIOS["OverlapWalkCurve"]) is FAMILIES["walk"]
-    assert family_of(SCENARIOS["Gap"]) is None
+    assert family_of(SCENARIOS["Slope"]) is FAMILIES["slope"]
+    assert family_of(SCENARIOS["SlopeTrot"]) is FAMILIES["slope_trot"]
+    assert family_of(SCENARIOS["Rough"]) is FAMILIES["rough"]
+    # another terrain is not a member: a steeper ramp, rough ground of another seed
+    assert family_of(make_scenario("Slope", angle=0.3)) is None
+    assert family_of(make_scenario("Rough", seed=1)) is None
+    assert family_of(SCENARIOS["Gap"]) is None and family_of(SCENARIOS["Stairs"]) is None
 
 
 def test_trains_below_its_initial_validation_loss(tiny):
@@ -99,7 +106,13 @@ def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
     assert all(np.array_equal(a, b) for a, b in zip(near, (train.w[1], train.lam_g[1], train.lam_x[1]), strict=True))
 
 
-@pytest.mark.parametrize("name", sorted(FAMILIES))
+SLOW_FAMILIES = ("slope_trot", "rough")
+"""Their heuristic solves take 85-190 IPOPT iterations, Rough's NLP 35 s to build in a fresh cache."""
+
+
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_FAMILIES else n for n in sorted(FAMILIES)]
+)
 def test_the_shipped_checkpoints_fit_todays_nlp_and_start_the_planner(name):
     """A shipped checkpoint predicts a decision vector and multipliers of its family's NLP as it is
     built today (a change to the TO's rows or variables makes the checkpoints stale: retrain them,
@@ -117,3 +130,22 @@ def test_the_shipped_checkpoints_fit_todays_nlp_and_start_the_planner(name):
     assert (w.size, lam_g.size) == (result.nlp.lbw.size, result.nlp.lbg.size) == (len(result.w), len(result.lam_g))
     heuristic = plan(scenario)
     assert result.stats["iterations"] < heuristic.stats["iterations"]
+
+
+def test_the_nearest_predictor_starts_from_a_training_solution_and_its_own_multipliers(tiny, tmp_path):
+    """``predictor="nearest"`` (the memory of motion, `inference.PREDICTORS`): at any goal the
+    checkpoint's start is the nearest training member's solution with its own multipliers, a
+    consistent primal-dual pair, through the torch-free reader too; off the family it falls back."""
+    _, data, _, _ = tiny
+    train = data.part("train")
+    model, history = WarmStartModel.fit(train, data.part("val"), n_components=3, epochs=50, predictor="nearest")
+    light = LearnedStart.load(model.save(tmp_path / "near.npz"))
+    assert light.predictor == "nearest" and np.isfinite(history["predictor_val_loss"])
+    p = train.params[2] + 0.01 * np.std(train.params, axis=0)  # closest to member 2
+    w, lam_g, lam_x = light.predict_warm_start(p)
+    assert np.array_equal(w, train.w[2])
+    assert np.abs(lam_g - train.lam_g[2]).max() <= 1e-6 * np.abs(train.lam_g[2]).max()
+    assert np.abs(lam_x - train.lam_x[2]).max() <= 1e-6 * max(1.0, np.abs(train.lam_x[2]).max())
+    assert light.predict(np.array([3.0, 0.0, 0.0])) is None  # out of the family's range
+    with pytest.raises(UnknownNameError, match="unknown predictor 'knn'; valid predictors are: mlp, nearest"):
+        WarmStartModel.fit(train, data.part("val"), epochs=1, predictor="knn")

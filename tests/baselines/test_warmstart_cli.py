@@ -98,7 +98,13 @@ def test_train_and_eval_never_write_into_the_package_or_results_by_default(tmp_p
     assert shipped.exists() and shipped.parent != written[0].parent
 
 
-_HIST = {"val_loss_init": 1.0, "val_loss": 0.5, "pca_floor_val_loss": 0.0, "train_time_s": 0.0}
+_HIST = {
+    "val_loss_init": 1.0,
+    "val_loss": 0.5,
+    "pca_floor_val_loss": 0.0,
+    "predictor_val_loss": 0.5,
+    "train_time_s": 0.0,
+}
 
 
 class _Fake:
