@@ -97,6 +97,8 @@ def _table(rows: list[dict]) -> str:
     ]
 
     def wall(row: dict) -> str:
+        if not row:
+            return "—"  # a mode not run (--modes)
         return f"{row.get('wall_s', '')}{'' if row.get('ok') else ' (failed)'}"
 
     for name in names:
