@@ -48,8 +48,9 @@ primal-dual pair. The network averages solutions, which is right where they vary
 the goal (the flat families) and wrong where nearby goals end in different optima (the slope
 family: on the registered Slope 68 IPOPT iterations from the network's guess, 7 from the nearest
 sample's, 50 from the heuristic; on its 5 validation members 13 / 15 median, 20 / 12.4 mean and
-38 / 20 at worst, `results/warmstart_selection_slope.json`). Chosen per family on its validation
-members (`benchmarks/warmstart_selection.py`)."""
+38 / 20 at worst, `results/warmstart_selection_slope.json`, `benchmarks/warmstart_selection.py`).
+The slope_trot and rough checkpoints use it on the slope's evidence: their 1 and 3 validation
+members are too few to choose by."""
 
 
 class LearnedStart:
