@@ -56,7 +56,8 @@ def _learned_trajectory(scenario: Scenario, robot, checkpoint) -> Trajectory:
         raise ConfigError(
             f"the {fam.name} model has no valid output for {scenario.name!r} (out of range or non-finite)"
         )
-    guess, schedule = heuristic_guess(scenario, robot, robot.total_mass)
+    # the NLP the family's samples solved: the scenario's own schedule, or the base's (pinned)
+    guess, schedule = heuristic_guess(scenario, robot, robot.total_mass, fam.schedule(robot))
     nlp = NlpFormulation(scenario, robot, schedule, guess, TOConfig())
     w = np.clip(w, nlp.lbw, nlp.ubw)
     trajectory = to_trajectory(nlp, w, scenario, robot, robot.total_mass, {"source": "learned", "family": fam.name})

@@ -11,7 +11,8 @@ and from each candidate initialization --
   learned_primal  the learned decision vector alone (no multipliers)
 and, with ``--dense`` where the dataset holds 2n samples, `learned` trained on 2n instead of n.
 ``heuristic`` is the dataset's own solve (from the heuristic, or from a shipped plan where that
-failed: `baselines.warmstart.dataset.solve_sample`); a start whose solve fails counts as infinite
+failed; a pinned-schedule family's from its base's solution: `baselines.warmstart.dataset.solve_sample`),
+and every candidate is solved on the family's schedule (`Family.schedule`); a start whose solve fails counts as infinite
 iterations in the medians. Datasets without derivatives (``generate --no-sensitivities``) skip
 the tangent candidates; ``--inits`` names the candidates to solve from.
 
@@ -80,7 +81,8 @@ def main(argv=None) -> int:
             if start is None or (chosen is not None and name not in chosen):
                 continue
             try:
-                row[name] = plan(scenario, initial_guess=start[0], multipliers=start[1]).stats["iterations"]
+                row[name] = plan(scenario, initial_guess=start[0], multipliers=start[1],
+                                 schedule=fam.schedule()).stats["iterations"]  # fmt: skip
             except PlanningError as e:  # not a plan: counted as a failure, its iterations kept apart
                 row[name] = None
                 row[f"{name}_failed"] = f"{e.status} after {e.stats.get('iterations')}"

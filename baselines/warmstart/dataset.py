@@ -40,7 +40,8 @@ SENSITIVITY_KEYS = {"dw_dp": "w", "dlam_g_dp": "lam_g", "dlam_x_dp": "lam_x"}
 def solve_sample(index: int, family_name: str, out: str, sensitivities: bool = True) -> dict:
     """Solve sample `index` of the family as the on-demand planner does without a learned start
     (`planners.to.solver.plan_with_fallback`: from the heuristic initialization, else from the
-    shipped plans; ``initial_guess`` says which) and store it; with
+    shipped plans; ``initial_guess`` says which), a member of a pinned-schedule family on its
+    base's schedule from the base's solution (`_solve_pinned`), and store it; with
     `sensitivities` False, without the goal derivatives (zeros, ``sensitivity_ok`` False: the
     `tangent` baseline is then not evaluated), which cost 6-7 warm re-solves (~40 % more time)."""
     from planners.to.formulation import TOConfig
@@ -57,7 +58,10 @@ def solve_sample(index: int, family_name: str, out: str, sensitivities: bool = T
         # never a learned one: the dataset is what the learned start is trained on; bounded by
         # the iteration cap, not by CPU time (a loaded machine stopped Gap members at 60 s)
         config = dataclasses.replace(TOConfig(), max_cpu_time=DATASET_CPU_TIME_S)
-        result = plan_with_fallback(scenario, config=config, learned=False)
+        if fam.pinned_schedule:
+            result = _solve_pinned(fam, scenario, config)
+        else:
+            result = plan_with_fallback(scenario, config=config, learned=False)
         w, stats, traj = result.w, result.stats, result.trajectory
         arrays = {f"traj_{k}": getattr(traj, k) for k in ARRAY_SHAPES}
         arrays.update(lam_g=result.lam_g, lam_x=result.lam_x, sensitivity_ok=sensitivities)
@@ -85,6 +89,60 @@ def solve_sample(index: int, family_name: str, out: str, sensitivities: bool = T
     )
     row.update(success=bool(stats.get("success", False)), iterations=int(stats.get("iterations", -1)))
     return row
+
+
+_BASE_SOLUTIONS: dict = {}
+
+
+def base_solution(family_name: str, config):
+    """The pinned family's base scenario solved on its own schedule, once per process and config:
+    from the heuristic start, else from its shipped plan sampled on that schedule; its layout is
+    every member's (`Family.schedule`). Raises the last `PlanningError`."""
+    key = (family_name, repr(config))
+    if key not in _BASE_SOLUTIONS:
+        _BASE_SOLUTIONS[key] = _solve_base(family(family_name), config)
+    return _BASE_SOLUTIONS[key]
+
+
+def _solve_base(fam: Family, config):
+    from planners.to.solver import plan
+    from wl_envs.reference import nearest_shipped_reference
+    from wl_envs.scenarios import SCENARIOS
+
+    scenario = SCENARIOS[fam.base]
+    try:
+        return plan(scenario, config=config, schedule=fam.schedule())
+    except PlanningError as e:
+        shipped = nearest_shipped_reference(scenario, config.source)
+        if shipped is None:
+            raise
+        log.warning("%s from the heuristic start: %s; from its shipped plan", scenario.name, e.status)
+        return plan(scenario, config=config, schedule=fam.schedule(), initial_guess=shipped[1])
+
+
+def _solve_pinned(fam: Family, scenario, config):
+    """A member of a pinned-schedule family on the base's schedule: from the base's solution and its
+    multipliers (a primal-dual warm start; the members are the base with its goal moved by
+    centimetres), else from the heuristic start on that schedule. Raises the last `PlanningError`."""
+    from planners.to.solver import plan
+
+    base = base_solution(fam.name, config)
+    schedule = fam.schedule()
+    starts = (
+        (f"base:{fam.base}", {"initial_guess": base.w, "multipliers": (base.lam_g, base.lam_x)}),
+        ("heuristic", {}),
+    )
+    error = None
+    for label, kwargs in starts:
+        try:
+            result = plan(scenario, config=config, schedule=schedule, **kwargs)
+        except PlanningError as e:
+            log.warning("%s from %s: %s", scenario.name, label, e.status)
+            error = e
+            continue
+        result.stats["initial_guess"] = label
+        return result
+    raise error
 
 
 def generate(

@@ -87,8 +87,12 @@ def evaluate_sample(index: int, family_name: str, data_root: str, checkpoint: st
         guess = inits[name]
         row = {"family": family_name, "index": index, "init": name, "fallback": fallback[name]}
         w, lam_g, lam_x = guess if guess is not None else (None, None, None)
+        # the heuristic on the member's own schedule (what the planner does without a family);
+        # the other starts on the family's (a pinned family's: its base's)
+        schedule = None if guess is None else fam.schedule()
         try:
-            result = plan(scenario, initial_guess=w, multipliers=None if lam_g is None else (lam_g, lam_x))
+            result = plan(scenario, initial_guess=w, multipliers=None if lam_g is None else (lam_g, lam_x),
+                          schedule=schedule)  # fmt: skip
             ok = passes(feasibility_report(result, 0.01))
             row.update(success=ok, solver_success=True, iterations=result.stats["iterations"],
                        time_s=result.stats["solve_time_s"])  # fmt: skip

@@ -4,12 +4,17 @@ The NLP of every member of a family has one structure (the start and goal enter 
 so one decision-vector layout serves the whole family and IPOPT's setup is shared: the periodic
 gaits (drive, trot, pace, walk), on flat ground, the ramps and the rough ground.
 
-The gap and the stair have no family: their contact schedule follows the goal (each wheel swings
-where its planned path crosses the terrain feature, `wl_envs.gaits.terrain_schedule`), and the
-schedule sets the NLP's layout. Gap members with goals 1.90-2.19 m ahead had 1,580, 1,604 or 1,628
-variables (20 solved, exploratory): a model of one decision vector cannot serve them. That needs a
-layout-free start (a trajectory, projected onto each member's NLP) or a schedule that does not
-move with the goal.
+The gap and the stair are *pinned-schedule* families. A scenario's own contact schedule there
+follows its goal (each wheel swings where its planned path crosses the terrain feature,
+`wl_envs.gaits.terrain_schedule`), and the schedule sets the NLP's layout: Gap members with goals
+1.90-2.19 m ahead had 1,580, 1,604 or 1,628 variables, and no one decision vector serves them.
+A pinned family lays every member's NLP out on its base scenario's schedule instead
+(`Family.schedule`, `planners.to.solver.plan(..., schedule=)`): the wheels leave and touch down at
+the base's times, and the TO moves the motion so that they clear the feature then. Over the
+narrow goal ranges below that holds: three Gap members 0.03-0.08 m and 0.03-0.08 rad from the
+registered goal solved from the registered plan's primal-dual pair in 10-20 IPOPT iterations;
+from the heuristic start on its own schedule, the farthest (2.08, 0.06, 0.08) converged on a plan
+failing the dynamics check (exploratory). Their dataset is solved that way (`baselines.warmstart.dataset`).
 """
 
 from __future__ import annotations
@@ -28,11 +33,24 @@ PARAMS = ("goal_x", "goal_y", "goal_yaw")
 @dataclass(frozen=True)
 class Family:
     """Attributes: name; base: the registered scenario it varies; ranges: (low, high) of each of
-    `PARAMS` [m, m, rad], sampled uniformly."""
+    `PARAMS` [m, m, rad], sampled uniformly; pinned_schedule: every member's NLP on the base's
+    contact schedule (see the module docstring)."""
 
     name: str
     base: str
     ranges: tuple[tuple[float, float], ...]
+    pinned_schedule: bool = False
+
+    def schedule(self, robot=None):
+        """The `ContactSchedule` the members' NLPs are laid out on: the base scenario's, placed on
+        its path for `robot` (default parameters when None), for a pinned family; None otherwise
+        (each member's own)."""
+        if not self.pinned_schedule:
+            return None
+        from wl_envs.reference import contact_schedule
+        from wl_envs.robot.params import default_robot_params
+
+        return contact_schedule(SCENARIOS[self.base], robot or default_robot_params())
 
     def sample(self, index: int) -> np.ndarray:
         """The parameters of sample `index`, from a seed derived from (family, index)."""
@@ -82,6 +100,8 @@ FAMILIES: dict[str, Family] = {
         Family("slope", "Slope", ((2.1, 2.5), (-0.1, 0.1), (-0.15, 0.15))),
         Family("slope_trot", "SlopeTrot", ((1.5, 1.7), (-0.1, 0.1), (-0.15, 0.15))),
         Family("rough", "Rough", ((0.9, 1.5), (-0.2, 0.2), (-0.3, 0.3))),
+        Family("gap", "Gap", ((1.9, 2.1), (-0.1, 0.1), (-0.1, 0.1)), pinned_schedule=True),
+        Family("stairs", "Stairs", ((2.1, 2.3), (-0.1, 0.1), (-0.1, 0.1)), pinned_schedule=True),
     )
 }
 

@@ -50,7 +50,11 @@ family: on the registered Slope 68 IPOPT iterations from the network's guess, 7 
 sample's, 50 from the heuristic; on its 5 validation members 13 / 15 median, 20 / 12.4 mean and
 38 / 20 at worst, `results/warmstart_selection_slope.json`, `benchmarks/warmstart_selection.py`).
 The slope_trot and rough checkpoints use it on the slope's evidence: their 1 and 3 validation
-members are too few to choose by."""
+members are too few to choose by. The pinned-schedule families use the network, each on its 4
+validation members (`results/warmstart_selection_{gap,stairs}.json`): gap, network against
+memory, 37.5 / failed median, 45 / - mean, 91 / failed worst (the memory failed 2 of 4: its
+nearest member ends in another optimum); stairs 3 / 3 median, 3.25 / 3.25 mean (a tie, the
+network's validation loss 0.005 against 0.07)."""
 
 
 class LearnedStart:
@@ -135,11 +139,13 @@ class LearnedStart:
         return None if w is None else (w, *self.multipliers(params))
 
 
-def learned_start(scenario, robot, config, model) -> tuple[str, tuple] | None:
-    """(family name, (w, lam_g, lam_x)) of the shipped checkpoint whose family contains
+def learned_start(scenario, robot, config, model) -> tuple[str, tuple, object] | None:
+    """(family name, (w, lam_g, lam_x), schedule) of the shipped checkpoint whose family contains
     `scenario`, for the default robot, TO configuration and control model; None where none does
-    (or the prediction falls back, `LearnedStart.predict`). A checkpoint that no longer fits the
-    NLP is refused by `plan` (`ConfigError`; `plan_with_fallback` then starts from the heuristic)."""
+    (or the prediction falls back, `LearnedStart.predict`). `schedule` is the contact schedule the
+    start is laid out on (`Family.schedule`: the base's for a pinned family, else None, the
+    scenario's own). A checkpoint that no longer fits the NLP is refused by `plan` (`ConfigError`;
+    `plan_with_fallback` then starts from the heuristic)."""
     from baselines.warmstart.families import FAMILIES
     from planners.to.formulation import TOConfig
     from wl_envs.robot.control_model import ControlModel
@@ -153,5 +159,5 @@ def learned_start(scenario, robot, config, model) -> tuple[str, tuple] | None:
         path = shipped_checkpoint(name)
         if fam.contains(scenario) and path.exists():
             start = LearnedStart.load(path).predict_warm_start(fam.params_of(scenario))
-            return None if start is None else (name, start)
+            return None if start is None else (name, start, fam.schedule(robot))
     return None

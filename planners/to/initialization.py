@@ -52,9 +52,13 @@ class TrajectoryGuess:
         return force, np.gradient(force, times, axis=0) if len(times) > 1 else np.zeros_like(force)
 
 
-def heuristic_guess(scenario: Scenario, robot: RobotParams, mass: float) -> tuple[TrajectoryGuess, ContactSchedule]:
-    """The gait's smart initialization (see the module docstring)."""
-    schedule = contact_schedule(scenario, robot)
+def heuristic_guess(
+    scenario: Scenario, robot: RobotParams, mass: float, schedule: ContactSchedule | None = None
+) -> tuple[TrajectoryGuess, ContactSchedule]:
+    """The gait's smart initialization (see the module docstring); with `schedule`, the NLP laid
+    out on that one instead (a pinned-schedule family's, `baselines.warmstart.families`), the
+    kinematic reference's values sampled on it."""
+    schedule = schedule or contact_schedule(scenario, robot)
     return TrajectoryGuess(kinematic_reference(scenario, robot), schedule, mass), schedule
 
 

@@ -23,9 +23,10 @@ import numpy as np
 
 from planners.to.feasibility import failures, feasibility_report
 from planners.to.formulation import NlpFormulation, TOConfig
-from planners.to.initialization import guess_from_trajectory, heuristic_guess
+from planners.to.initialization import TrajectoryGuess, guess_from_trajectory, heuristic_guess
 from planners.to.nlp_cache import load_or_build
 from wl_envs.errors import ConfigError, PlanningError
+from wl_envs.gaits import ContactSchedule
 from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.params import RobotParams, default_robot_params
 from wl_envs.scenarios import Scenario, make_scenario
@@ -179,6 +180,7 @@ def plan(
     multipliers: tuple[np.ndarray, np.ndarray] | None = None,
     model: ControlModel | None = None,
     check: bool = True,
+    schedule: ContactSchedule | None = None,
 ) -> TOResult:
     """Solve the TO of `scenario` and check the plan on a fine grid.
 
@@ -210,7 +212,7 @@ def plan(
     config = config or TOConfig()
     check_reachable(scenario)
     mass = config.mass if config.mass is not None else robot.total_mass
-    guess, schedule = _guess(scenario, robot, mass, initial_guess)
+    guess, schedule = _guess(scenario, robot, mass, initial_guess, schedule)
     t0 = time.perf_counter()
     if ASSEMBLED:  # from the disk cache of built NLPs, else built (and stored)
         nlp = load_or_build(scenario, robot, schedule, guess, config, model, compiled=compile_kernels())
@@ -286,7 +288,7 @@ def plan_with_fallback(
 ) -> TOResult:
     """`plan` from the learned warm start where a shipped checkpoint's family contains the
     scenario (`baselines.warmstart.inference.learned_start`, with `learned`; its decision vector
-    and multipliers), else or when that fails from the gait's heuristic guess, and when that
+    and multipliers, on the family's schedule), else or when that fails from the gait's heuristic guess, and when that
     fails, from the nearest shipped references in turn (`fallback_starts`): the on-demand path's
     planner (``gym.make`` with overrides, ``wl-plan``).
 
@@ -313,14 +315,14 @@ def plan_with_fallback(
 
         found = learned_start(scenario, robot or default_robot_params(), config, model)
         if found is not None:
-            starts.insert(0, (f"learned:{found[0]}", found[1]))
+            starts.insert(0, (f"learned:{found[0]}", found[1:]))
     for k, (label, guess) in enumerate(starts):
         try:
             if label.startswith("learned"):
-                w, lam_g, lam_x = guess
+                (w, lam_g, lam_x), schedule = guess
                 try:
                     result = plan(scenario, robot, config, initial_guess=w, multipliers=(lam_g, lam_x),
-                                  verbose=verbose, model=model)  # fmt: skip
+                                  verbose=verbose, model=model, schedule=schedule)  # fmt: skip
                 except ConfigError as e:  # a checkpoint of another NLP (stale): not a start
                     log.warning("the learned start of %s does not fit its NLP (%s): retrain it", scenario.name, e)
                     continue
@@ -380,12 +382,15 @@ def accepted_or_raise(st: dict, stats: dict, w: np.ndarray, what: str) -> bool:
     return at_cap
 
 
-def _guess(scenario: Scenario, robot: RobotParams, mass: float, initial_guess):
+def _guess(scenario: Scenario, robot: RobotParams, mass: float, initial_guess, schedule=None):
     """The NLP's initial guess and contact schedule: from a given Trajectory, else the gait's
-    smart initialization (a decision vector replaces the guess's values later, not its schedule)."""
+    smart initialization (a decision vector replaces the guess's values later, not its schedule);
+    a given `schedule` replaces the one either would use."""
     if isinstance(initial_guess, Trajectory):
+        if schedule is not None:
+            return TrajectoryGuess(initial_guess, schedule, mass), schedule
         return guess_from_trajectory(initial_guess, mass)
-    return heuristic_guess(scenario, robot, mass)
+    return heuristic_guess(scenario, robot, mass, schedule)
 
 
 def _initial_point(nlp: NlpFormulation, initial_guess) -> np.ndarray:

@@ -18,8 +18,9 @@ from wl_envs.scenarios import make_scenario
 
 # largest base-position gap [m] between the shipped network's trajectory and the TO reference:
 # measured 0.035 (Drive) and 0.021 (TrotForward) with the checkpoints in the package (the drive
-# family's goals span 1.4 m by 1 m and 1.2 rad)
-PLAN_GAP = {"Drive": 0.06, "TrotForward": 0.04}
+# family's goals span 1.4 m by 1 m and 1.2 rad), 0.054 (Gap) and 0.0014 (Stairs: the pinned
+# families, whose members solve on the registered scenario's schedule)
+PLAN_GAP = {"Drive": 0.06, "TrotForward": 0.04, "Gap": 0.08, "Stairs": 0.01}
 
 
 @pytest.mark.parametrize("name", sorted(PLAN_GAP))
@@ -44,4 +45,4 @@ def test_tracked_in_mujoco_without_a_solve():
 
 def test_a_scenario_no_family_holds_is_refused():
     with pytest.raises(ConfigError, match="no warm-start family"):
-        learned_trajectory(make_scenario("Gap"), default_robot_params())
+        learned_trajectory(make_scenario("Gap", gap_width=0.2), default_robot_params())

@@ -49,7 +49,37 @@ def test_splits_and_families():
     # another terrain is not a member: a steeper ramp, rough ground of another seed
     assert family_of(make_scenario("Slope", angle=0.3)) is None
     assert family_of(make_scenario("Rough", seed=1)) is None
-    assert family_of(SCENARIOS["Gap"]) is None and family_of(SCENARIOS["Stairs"]) is None
+    assert family_of(SCENARIOS["Gap"]) is FAMILIES["gap"] and family_of(SCENARIOS["Stairs"]) is FAMILIES["stairs"]
+    assert family_of(make_scenario("Gap", gap_width=0.2)) is None
+
+
+def test_a_pinned_family_lays_its_members_out_on_the_base_schedule():
+    """The gap's and the stair's own schedules move with the goal (a wheel swings where its path
+    crosses the feature); their families' members all take the base scenario's."""
+    from wl_envs.reference import contact_schedule
+    from wl_envs.robot.params import default_robot_params
+
+    robot = default_robot_params()
+    for name in ("gap", "stairs"):
+        fam = FAMILIES[name]
+        member = fam.scenario(np.array([fam.ranges[0][1], 0.05, 0.06]))
+        assert fam.contains(member)
+        assert fam.schedule(robot) == contact_schedule(SCENARIOS[fam.base], robot) != contact_schedule(member, robot)
+    assert FAMILIES["trot"].schedule(robot) is None  # a periodic gait's schedule does not move
+
+
+def test_a_gap_member_is_planned_on_demand_from_the_learned_start():
+    """`plan_with_fallback` (what `wl-plan` and `gym.make` with overrides use) starts a Gap member
+    from the gap checkpoint on the registered Gap's schedule, hence its layout, and converges in a
+    few iterations on a plan that passes the check (the heuristic takes ~90 on the registered Gap)."""
+    from baselines.warmstart.inference import shipped_checkpoint
+
+    model = WarmStartModel.load(shipped_checkpoint("gap"))
+    scenario = FAMILIES["gap"].scenario(np.array([2.07, 0.05, 0.06]))
+    result = plan_with_fallback(scenario)
+    assert result.stats["initial_guess"] == "learned:gap" and result.stats["success"]
+    assert len(result.w) == model.meta["layout_size"] == result.nlp.lbw.size
+    assert result.stats["iterations"] <= 30
 
 
 def test_trains_below_its_initial_validation_loss(tiny):
@@ -106,8 +136,10 @@ def test_checkpoint_round_trip_and_fallbacks(tiny, tmp_path):
     assert all(np.array_equal(a, b) for a, b in zip(near, (train.w[1], train.lam_g[1], train.lam_x[1]), strict=True))
 
 
-SLOW_FAMILIES = ("slope_trot", "rough")
-"""Their heuristic solves take 85-190 IPOPT iterations, Rough's NLP 35 s to build in a fresh cache."""
+SLOW_FAMILIES = ("slope_trot", "rough", "gap", "stairs")
+"""Their heuristic solves take 85-190 IPOPT iterations, Rough's NLP 35 s to build in a fresh cache
+(a Gap member from the learned start is in the default suite,
+`test_a_gap_member_is_planned_on_demand_from_the_learned_start`)."""
 
 
 @pytest.mark.parametrize(

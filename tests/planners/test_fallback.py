@@ -59,7 +59,7 @@ def test_a_stale_learned_start_falls_back_to_the_heuristic(monkeypatch, caplog):
     warning, and the plan comes from the heuristic start."""
     from baselines.warmstart import inference
 
-    monkeypatch.setattr(inference, "learned_start", lambda *a: ("drive", (np.zeros(3), np.zeros(2), np.zeros(3))))
+    monkeypatch.setattr(inference, "learned_start", lambda *a: ("drive", (np.zeros(3), np.zeros(2), np.zeros(3)), None))
     with caplog.at_level("WARNING", logger="planners.to"):
         result = solver.plan_with_fallback(make_scenario("Drive", duration=1.0, goal_xy=(0.8, 0.0)))
     assert result.stats["initial_guess"] == "heuristic" and result.stats["success"]
