@@ -388,14 +388,17 @@ def test_a_bare_run_never_writes_into_results(monkeypatch, tmp_path):
 )
 def test_the_committed_table_reproduces(task):
     """A rerun of a committed episode (`results/episodes.parquet`, full precision) gives its numbers back: the shipped
-    references, the controllers and the simulation are what made the table (on this machine:
-    MuJoCo, OSQP and DAQP are deterministic), so a change to any of them shows here until the
-    table is regenerated."""
+    references, the controllers and the simulation are what made the table (MuJoCo, OSQP and DAQP
+    are deterministic on one machine), so a change to any of them shows here until the table is
+    regenerated. The tolerance is relative 1e-6, not the bit: on another machine of the same kind
+    (2026-12-25, AVX-512) the same code and packages gave these episodes back within 3e-9
+    (Gap, wheel-aware expert) and 3e-8 (Gap, pd teacher) relative, the rounding of a different
+    CPU grown by a closed loop; a change to the code moves them by far more."""
     committed = pd.read_parquet(Path(__file__).resolve().parents[2] / "results" / "episodes.parquet")
     key = {k: getattr(task, k) for k in bench.KEY}
     row = committed[(committed[list(key)] == pd.Series(key)).all(axis=1)]
     assert len(row) == 1, task.key
     fresh = bench.run_episode(task)
     for column in ("tracking_error_m", "orientation_error_rad", "wheel_error_m", "energy_j", "max_leg_speed_rad_s"):
-        assert fresh[column] == pytest.approx(float(row[column].iloc[0]), rel=1e-9, abs=1e-12), column
+        assert fresh[column] == pytest.approx(float(row[column].iloc[0]), rel=1e-6, abs=1e-12), column
     assert fresh["success"] == bool(row["success"].iloc[0])
