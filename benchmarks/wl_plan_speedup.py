@@ -10,8 +10,8 @@ warmed by one untimed plan first (the NLP built and stored, the kernels compiled
 The two trees' plans are compared entry by entry (the base motion, wheel motion and forces of
 the saved `Trajectory`).
 
-Writes ``results/wl_plan_speedup.{json,md}``. Run: ``python benchmarks/wl_plan_speedup.py
---baseline fb3a934 [--scenarios A,B] [--rounds 3]``.
+Writes ``results/wl_plan_speedup.{json,md}`` (``--name`` another stem). Run: ``python
+benchmarks/wl_plan_speedup.py --baseline fb3a934 [--scenarios A,B] [--rounds 3]``.
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated names (default: all)")
     parser.add_argument("--rounds", type=int, default=3, help="alternations per scenario (timed)")
     parser.add_argument("--out", type=Path, default=ROOT / "results")
+    parser.add_argument("--name", default="wl_plan_speedup", help="stem of the files written in --out")
     args = parser.parse_args(argv)
     names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
     unknown = [n for n in names if n not in SCENARIOS]
@@ -82,12 +83,20 @@ def main(argv=None) -> int:
                 for _ in range(args.rounds):
                     for label, tree in trees.items():
                         walls[label].append(_plan(tree, tmp / f"cache_{label}", name, plans[label]))
-                meta = json.loads(plans["this"].with_suffix(".json").read_text())
+                metas = {label: json.loads(plans[label].with_suffix(".json").read_text()) for label in trees}
+                meta = metas["this"]
                 row = {
                     "scenario": name,
                     **{f"{label}_s": [round(w, 3) for w in ws] for label, ws in walls.items()},
                     **{f"{label}_median_s": round(statistics.median(ws), 3) for label, ws in walls.items()},
                     "iterations": meta["solver"]["iterations"],
+                    "baseline_iterations": metas["baseline"]["solver"]["iterations"],
+                    # the last timed plan's own figures: NLP load (build) and IPOPT's function calls [s]
+                    **{
+                        f"{label}_{key}": round(float(m["solver"].get(field, float("nan"))), 3)
+                        for label, m in metas.items()
+                        for key, field in (("load_s", "nlp_build_s"), ("functions_s", "function_time_s"))
+                    },
                     "initial_guess": meta.get("initial_guess", ""),
                     "same_plan": _same_plan(plans["baseline"], plans["this"]),
                 }
@@ -102,13 +111,20 @@ def main(argv=None) -> int:
         "learned one where a family covers the scenario. *Same plan*: the saved base and wheel motion and forces "
         "equal to the bit.",
         "",
-        "| scenario | baseline [s] | this [s] | baseline / this | start, iterations | same plan |",
-        "|---|---|---|---|---|---|",
+        "*Load*: the NLP's load from the cache; *functions*: IPOPT's calls of the NLP's functions (the last "
+        "timed plan's own figures, baseline -> this) [s].",
+        "",
+        "| scenario | baseline [s] | this [s] | baseline / this | load [s] | functions [s] | start, iterations "
+        "(baseline) | same plan |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['scenario']} | {r['baseline_median_s']:.2f} | {r['this_median_s']:.2f} | {r['ratio']:.2f}x "
-            f"| {r['initial_guess'] or 'heuristic'}, {r['iterations']} | {'yes' if r['same_plan'] else 'no'} |"
+            f"| {r['baseline_load_s']:.2f} -> {r['this_load_s']:.2f} "
+            f"| {r['baseline_functions_s']:.2f} -> {r['this_functions_s']:.2f} "
+            f"| {r['initial_guess'] or 'heuristic'}, {r['iterations']} ({r['baseline_iterations']}) "
+            f"| {'yes' if r['same_plan'] else 'no'} |"
         )
     if rows:
         saved = [r["baseline_median_s"] - r["this_median_s"] for r in rows]
@@ -119,8 +135,8 @@ def main(argv=None) -> int:
         ]
     md = "\n".join(lines) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write(args.out / "wl_plan_speedup.json", json.dumps({"baseline": args.baseline, "rows": rows}, indent=1))
-    atomic_write(args.out / "wl_plan_speedup.md", md)
+    atomic_write(args.out / f"{args.name}.json", json.dumps({"baseline": args.baseline, "rows": rows}, indent=1))
+    atomic_write(args.out / f"{args.name}.md", md)
     print(md)
     return 0
 

@@ -11,14 +11,17 @@ decision vector w (x_n = A_n w + b_n) and every row is affine in the kernels' ou
     hess(lam_f f + lam_g' g) = hess(lam_f f + lam_g' g0) + sum_n A_n' hess(mu_n' K)(x_n) A_n,
                                                 mu = G' lam_g
 
-with g0 the rows without kernels (terrain, friction, ...), small graphs casadi differentiates as
-before; the cost likewise, f(w) = f0(w) + F y(w) (its per-node terms are kernels too), so
-mu = G' lam_g + lam_f F'. Each kernel's local Jacobian and Hessian is generated once, on its own
-few inputs, and evaluated at all its points by one mapped call; the products with the constant
-A, G are sparse linear maps, computed once in numpy (`_pairs`): the nonzeros of the Jacobian and
-of the Hessian are one sparse matrix-vector product each of the local derivatives' nonzeros.
-IPOPT gets them through `casadi.nlpsol`'s ``grad_f``, ``jac_g`` and ``hess_lag`` options. What is left of
-casadi's setup is the small graphs'.
+with g0 the rows without kernels (the base's continuity, the lifted states' ties: linear), small
+graphs casadi differentiates as before (until session 25 the contact rows -- terrain, rolling,
+friction, traction, clearances -- were there too, with the terrain inline in every row: the Rough's
+Hessian of them was 3.9 M instructions, 6.6 s to read back from the cache); the cost likewise,
+f(w) = f0(w) + F y(w) (its per-node terms are kernels too), so mu = G' lam_g + lam_f F'. Each
+kernel's local Jacobian and Hessian is generated once, on its own few inputs, and evaluated at all
+its points by one mapped call; the products with the constant A, G are sparse linear maps, computed
+once in numpy (`_pairs`): the nonzeros of the Jacobian and of the Hessian are one sparse
+matrix-vector product each of the local derivatives' nonzeros. IPOPT gets them through `casadi.nlpsol`'s
+``grad_f``, ``jac_g`` and ``hess_lag`` options. What is left of casadi's setup is the small
+graphs'.
 """
 
 from __future__ import annotations
@@ -85,7 +88,7 @@ def _nonzero_map(shape, base: ca.Sparsity, rows, cols, sources, coefficients, n_
         keep = rows <= cols
         rows, cols, sources, coefficients = rows[keep], cols[keep], sources[keep], coefficients[keep]
     sp = _sparse()
-    base_rows, base_cols = (np.asarray(v) for v in base.get_triplet())
+    base_rows, base_cols = (np.asarray(v, dtype=np.int64) for v in base.get_triplet())
     pattern = sp.csc_matrix(
         (np.ones(len(rows) + len(base_rows)), (np.r_[rows, base_rows], np.r_[cols, base_cols])), shape=shape
     )
@@ -95,6 +98,8 @@ def _nonzero_map(shape, base: ca.Sparsity, rows, cols, sources, coefficients, n_
     index = sp.csc_matrix((np.arange(pattern.nnz) + 1.0, pattern.indices, pattern.indptr), shape=shape)
 
     def position(r, c):
+        if len(r) == 0:  # no such entries (scipy's fancy indexing returns a matrix, not an array)
+            return np.zeros(0, np.int64)
         return np.asarray(index[r, c]).ravel().astype(np.int64) - 1
 
     M = sp.csr_matrix((coefficients, (position(rows, cols), sources)), shape=(pattern.nnz, n_sources))
@@ -225,7 +230,7 @@ class KernelGroup:
         """Per call n and local nonzero k (n-major, as the mapped nonzeros' columns): the entry's
         row and column in call n's block of outputs (or inputs, with `rows_are_inputs`; `width`:
         the block's row count) x inputs (the columns are among `variable`)."""
-        rows, cols = (np.asarray(v) for v in sparsity.get_triplet())
+        rows, cols = (np.asarray(v, dtype=np.int64) for v in sparsity.get_triplet())  # also when empty
         rows = self.variable[rows] if rows_are_inputs else rows
         calls = np.repeat(np.arange(self.n), len(rows))
         return calls * width + np.tile(rows, self.n), calls * self.n_in + np.tile(self.variable[cols], self.n)

@@ -50,15 +50,23 @@ def contact_nodes(nlp: NlpFormulation, i: int) -> list[tuple]:
     return out
 
 
-def contact_frame(nlp: NlpFormulation, i: int, j: int, fraction: float, time, x, y) -> tuple:
-    """(normal, lateral, rolling) unit vectors of wheel i at `fraction` of phase j (at `time`),
-    contact at (x, y). Cached per point: several constraint families share a frame."""
-    key = (i, j, fraction)
-    if key not in nlp.cache:
-        n, _ = nlp.normal_at(x, y)
-        yaw = nlp.base_pose_at(time, nlp.time_window(i, j, fraction, fraction))[1][2]
-        nlp.cache[key] = _frame(n, yaw)
-    return nlp.cache[key]
+def _at_contact(nlp: NlpFormulation, name: str, point: Callable, i: int, j: int, frac: float, time, args: list):
+    """``point(*args, pos, eul, vel, erate)``: rows of wheel i at `frac` of its phase j (at
+    `time`) that read the base state there, computed by one batched kernel per family and
+    base-state source (`planners.to.kernels`, `planners.to.assembly`). The state enters by its
+    source (`NlpFormulation.base_state_source`), so the kernel's arguments stay affine in the
+    decision vector, and the terrain, which the kernel closes over, is in its graph once instead of
+    in every row's (the Rough's rows held 3.9 M instructions of Hessian inline)."""
+    source, state, state_args = nlp.base_state_source(time, nlp.time_window(i, j, frac, frac))
+    fn = with_state(partial(point, nlp), len(args), len(state_args), state)
+    (rows,) = nlp.kernels(f"{name}_{source}", fn, [*args, *state_args], batch=True)
+    return rows
+
+
+def _contact_frame(nlp: NlpFormulation, p, eul) -> tuple:
+    """(normal, lateral, rolling) unit vectors of a wheel in contact at `p`, base at Euler angles `eul`."""
+    n, _ = nlp.normal_at(p[0], p[1])
+    return _frame(n, eul[2])
 
 
 def _frame(n, yaw) -> tuple:
@@ -70,14 +78,20 @@ def _frame(n, yaw) -> tuple:
 
 
 def _contact_midpoints(nlp: NlpFormulation, i: int) -> Iterator[tuple]:
-    """(phase j, time, phase fraction, contact point, velocity, the polynomial's end time) at the
-    middle of each contact polynomial."""
+    """(phase j, time, phase fraction, the polynomial's (x0, v0, x1, v1, duration), its end time)
+    at the middle of each contact polynomial."""
     P, V = nlp.motion[i]
     for poly in nlp.motion_polys(i):
         if nlp.wheels[i].contact[poly.phase]:
             k, d = poly.node, poly.duration
-            p, v, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, 0.5 * d)
-            yield poly.phase, poly.start + 0.5 * d, 0.5 * (poly.f0 + poly.f1), p, v, poly.end
+            ends = [P[k], V[k], P[k + 1], V[k + 1], d]
+            yield poly.phase, poly.start + 0.5 * d, 0.5 * (poly.f0 + poly.f1), ends, poly.end
+
+
+def _midpoint(x0, v0, x1, v1, d) -> tuple:
+    """(position, velocity) at the middle of the polynomial (x0, v0) -> (x1, v1) of duration `d`."""
+    p, v, _ = hermite(x0, v0, x1, v1, d, 0.5 * d)
+    return p, v
 
 
 def dynamics(nlp: NlpFormulation) -> None:
@@ -171,15 +185,24 @@ def _box_offset(x0, v0, x1, v1, d, f, pos, eul, vel, erate, nominal):
 def terrain(nlp: NlpFormulation) -> None:
     """In contact: the contact point on the terrain (2.8) and its velocity tangent to it at every
     node, and on the terrain at every polynomial's midpoint."""
-    h = nlp.terrain.height_smooth
     for i in range(len(LEGS)):
         P, V = nlp.motion[i]
         for _, node, _, time, _ in contact_nodes(nlp, i):
-            p, v = P[node], V[node]
-            _, (gx, gy) = nlp.normal_at(p[0], p[1])
-            nlp.add("terrain", ca.vertcat(p[2] - h(p[0], p[1]), v[2] - gx * v[0] - gy * v[1]), 0.0, 0.0, time)
-        for _, _, _, p, _, end in _contact_midpoints(nlp, i):  # they hold the polynomial's interior
-            nlp.add("terrain", p[2] - h(p[0], p[1]), 0.0, 0.0, end)
+            (rows,) = nlp.kernels("terrain", partial(_on_terrain, nlp), [P[node], V[node]], batch=True)
+            nlp.add("terrain", rows, 0.0, 0.0, time)
+        for _, _, _, poly, end in _contact_midpoints(nlp, i):  # they hold the polynomial's interior
+            (row,) = nlp.kernels("terrain_mid", partial(_on_terrain_mid, nlp), poly, batch=True)
+            nlp.add("terrain", row, 0.0, 0.0, end)
+
+
+def _on_terrain(nlp, p, v):
+    _, (gx, gy) = nlp.normal_at(p[0], p[1])
+    return ca.vertcat(p[2] - nlp.terrain.height_smooth(p[0], p[1]), v[2] - gx * v[0] - gy * v[1])
+
+
+def _on_terrain_mid(nlp, *poly):
+    p, _ = _midpoint(*poly)
+    return p[2] - nlp.terrain.height_smooth(p[0], p[1])
 
 
 def rolling(nlp: NlpFormulation) -> None:
@@ -187,26 +210,40 @@ def rolling(nlp: NlpFormulation) -> None:
     for i in range(len(LEGS)):
         P, V = nlp.motion[i]
         for j, node, _, time, frac in contact_nodes(nlp, i):
-            _, lateral, _ = contact_frame(nlp, i, j, frac, time, P[node][0], P[node][1])
-            nlp.add("rolling", ca.dot(V[node], lateral), 0.0, 0.0, time)
-        for j, time, frac, p, v, end in _contact_midpoints(nlp, i):
-            _, lateral, _ = contact_frame(nlp, i, j, frac, time, p[0], p[1])
-            nlp.add("rolling", ca.dot(v, lateral), 0.0, 0.0, end)
+            row = _at_contact(nlp, "rolling", _lateral_speed, i, j, frac, time, [P[node], V[node]])
+            nlp.add("rolling", row, 0.0, 0.0, time)
+        for j, time, frac, poly, end in _contact_midpoints(nlp, i):
+            row = _at_contact(nlp, "rolling_mid", _lateral_speed_mid, i, j, frac, time, poly)
+            nlp.add("rolling", row, 0.0, 0.0, end)
 
 
-def _force_rows(nlp: NlpFormulation) -> Iterator[tuple]:
-    """Per force node: (force [N], normal, lateral, rolling direction, time)."""
+def _lateral_speed(nlp, p, v, pos, eul, vel, erate):
+    _, lateral, _ = _contact_frame(nlp, p, eul)
+    return ca.dot(v, lateral)
+
+
+def _lateral_speed_mid(nlp, x0, v0, x1, v1, d, pos, eul, vel, erate):
+    return _lateral_speed(nlp, *_midpoint(x0, v0, x1, v1, d), pos, eul, vel, erate)
+
+
+def _force_nodes(nlp: NlpFormulation) -> Iterator[tuple]:
+    """Per force node: (wheel i, phase j, phase fraction, time, contact point, force [N])."""
     for i in range(len(LEGS)):
         P, F = nlp.motion[i][0], nlp.force[i][0]
         for j, node, fnode, time, frac in contact_nodes(nlp, i):
-            n, lateral, roll = contact_frame(nlp, i, j, frac, time, P[node][0], P[node][1])
-            yield F[fnode], n, lateral, roll, time
+            yield i, j, frac, time, P[node], F[fnode]
 
 
 def unilateral(nlp: NlpFormulation) -> None:
     """In contact: the normal force pushes (2.9)."""
-    for f, n, _, _, time in _force_rows(nlp):
-        nlp.add("unilateral", ca.dot(f, n) / nlp.f_scale, 0.0, np.inf, time)
+    for _, _, _, time, p, f in _force_nodes(nlp):
+        (row,) = nlp.kernels("unilateral", partial(_normal_force, nlp), [p, f], batch=True)
+        nlp.add("unilateral", row, 0.0, np.inf, time)
+
+
+def _normal_force(nlp, p, f):
+    n, _ = nlp.normal_at(p[0], p[1])
+    return ca.dot(f, n) / nlp.f_scale
 
 
 def friction(nlp: NlpFormulation) -> None:
@@ -218,20 +255,30 @@ def friction(nlp: NlpFormulation) -> None:
     OverlapWalkCurve plans reached 1.13 and 1.06 mu f_n (up to 1.41 between the knots), outside
     the cone MuJoCo simulates. The facets come in opposite pairs, so each direction d_k gives
     -a f_n <= d_k . f_t <= a f_n with a = mu cos(pi / facets)."""
+    for i, j, frac, time, p, f in _force_nodes(nlp):
+        nlp.add("friction", _at_contact(nlp, "friction", _friction_rows, i, j, frac, time, [p, f]), 0.0, np.inf, time)
+
+
+def _friction_rows(nlp, p, f, pos, eul, vel, erate):
     half = FRICTION_FACETS // 2
     apothem = nlp.mu * np.cos(np.pi / FRICTION_FACETS)
     angles = np.pi * np.arange(half) / half
     directions = np.round(np.stack([np.cos(angles), np.sin(angles)], -1), 15)  # exact zeros on the axes
-    for f, n, lateral, roll, time in _force_rows(nlp):
-        fn, ft, fl = ca.dot(f, n), ca.dot(f, roll), ca.dot(f, lateral)
-        rows = [apothem * fn + sign * (c * ft + s * fl) for c, s in directions for sign in (-1.0, 1.0)]
-        nlp.add("friction", ca.vertcat(*rows) / nlp.f_scale, 0.0, np.inf, time)
+    n, lateral, roll = _contact_frame(nlp, p, eul)
+    fn, ft, fl = ca.dot(f, n), ca.dot(f, roll), ca.dot(f, lateral)
+    rows = [apothem * fn + sign * (c * ft + s * fl) for c, s in directions for sign in (-1.0, 1.0)]
+    return ca.vertcat(*rows) / nlp.f_scale
 
 
 def traction(nlp: NlpFormulation) -> None:
     """In contact: the rolling-direction force within what the wheel torque can give (tau / r)."""
-    for f, _, _, roll, time in _force_rows(nlp):
-        nlp.add("traction", ca.dot(f, roll) / nlp.f_max, -1.0, 1.0, time)
+    for i, j, frac, time, p, f in _force_nodes(nlp):
+        nlp.add("traction", _at_contact(nlp, "traction", _rolling_force, i, j, frac, time, [p, f]), -1.0, 1.0, time)
+
+
+def _rolling_force(nlp, p, f, pos, eul, vel, erate):
+    _, _, roll = _contact_frame(nlp, p, eul)
+    return ca.dot(f, roll) / nlp.f_max
 
 
 def hip_torque(nlp: NlpFormulation) -> None:
@@ -263,20 +310,19 @@ def _hip_torques(p, f, pos, eul, vel, erate, haa_B, hfe_B):
 
 def swing_clearance(nlp: NlpFormulation) -> None:
     """Each swing's middle node above its lift-off and touch-down heights and the terrain."""
-    c, h = nlp.config.swing_clearance, nlp.terrain.height_smooth
     for i in range(len(LEGS)):
         P, node = nlp.motion[i][0], 0
         for j, (n, contact) in enumerate(zip(nlp.wheels[i].n_polys, nlp.wheels[i].contact, strict=True)):
             if not contact:
-                lift, mid, land = P[node], P[node + n // 2], P[node + n]
-                nlp.add(
-                    "swing_clearance",
-                    ca.vertcat(mid[2] - lift[2], mid[2] - land[2], mid[2] - h(mid[0], mid[1])),
-                    c,
-                    np.inf,
-                    nlp.phase_starts[i][j],
-                )
+                args = [P[node], P[node + n // 2], P[node + n]]
+                (rows,) = nlp.kernels("swing_clearance", partial(_swing_heights, nlp), args, batch=True)
+                nlp.add("swing_clearance", rows, nlp.config.swing_clearance, np.inf, nlp.phase_starts[i][j])
             node += n
+
+
+def _swing_heights(nlp, lift, mid, land):
+    """The swing's middle node's height above its lift-off, its touch-down and the terrain."""
+    return ca.vertcat(mid[2] - lift[2], mid[2] - land[2], mid[2] - nlp.terrain.height_smooth(mid[0], mid[1]))
 
 
 def wheel_clearance(nlp: NlpFormulation) -> None:
@@ -303,31 +349,35 @@ def wheel_clearance(nlp: NlpFormulation) -> None:
     """
     if nlp.terrain.kind == "flat":
         return
-    cfg, r, h = nlp.config, nlp.robot.wheel_radius, nlp.terrain.height_smooth
-    dx, dz = cfg.wheel_clearance_margin
-    angles = np.radians(cfg.wheel_clearance_angles)
     for i in range(len(LEGS)):
         P, V = nlp.motion[i]
         for poly in nlp.motion_polys(i):
             if nlp.wheels[i].contact[poly.phase]:
                 continue
             last = poly.index == poly.count - 1
-            for f in cfg.joint_speed_points_swing:
+            for f in nlp.config.joint_speed_points_swing:
                 if last and f >= 1.0:
                     continue  # the touch-down: the wheel is on the surface there
                 k, d = poly.node, poly.duration
-                p, _, _ = hermite(P[k], V[k], P[k + 1], V[k + 1], d, f * d)
                 frac = poly.f0 + f * (poly.f1 - poly.f0)
-                time = poly.start + f * d
-                yaw = nlp.base_pose_at(time, nlp.time_window(i, poly.phase, frac, frac))[1][2]
-                heading = ca.vertcat(ca.cos(yaw), ca.sin(yaw))
-                rows = []
-                for a in angles:
-                    reach = r * np.sin(a) + np.sign(a) * dx
-                    at = p[:2] + reach * heading
-                    margin = dz if a != 0 else 0.0
-                    rows.append(p[2] + r * (1 - np.cos(a)) - h(at[0], at[1]) - margin)
-                nlp.add("wheel_clearance", ca.vertcat(*rows), 0.0, np.inf, time)
+                time, args = poly.start + f * d, [P[k], V[k], P[k + 1], V[k + 1], d, f]
+                rows = _at_contact(nlp, "wheel_clearance", _rim_clearance, i, poly.phase, frac, time, args)
+                nlp.add("wheel_clearance", rows, 0.0, np.inf, time)
+
+
+def _rim_clearance(nlp, x0, v0, x1, v1, d, f, pos, eul, vel, erate):
+    """`wheel_clearance`'s rows at `f` of the swing polynomial (x0, v0) -> (x1, v1) of duration `d`."""
+    cfg, r, h = nlp.config, nlp.robot.wheel_radius, nlp.terrain.height_smooth
+    dx, dz = cfg.wheel_clearance_margin
+    p, _, _ = hermite(x0, v0, x1, v1, d, f * d)
+    heading = ca.vertcat(ca.cos(eul[2]), ca.sin(eul[2]))
+    rows = []
+    for a in np.radians(cfg.wheel_clearance_angles):
+        reach = r * np.sin(a) + np.sign(a) * dx
+        at = p[:2] + reach * heading
+        margin = dz if a != 0 else 0.0
+        rows.append(p[2] + r * (1 - np.cos(a)) - h(at[0], at[1]) - margin)
+    return ca.vertcat(*rows)
 
 
 def joint_speed_terms(nlp: NlpFormulation) -> list:

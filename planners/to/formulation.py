@@ -453,14 +453,18 @@ class NlpFormulation:
     @property
     def graph_hash(self) -> str:
         """SHA-256 of the serialized expression graph of (f, g) (with recorded kernel calls, of
-        their arguments and outputs too): equal for the NLPs of one structure, whatever their
-        bounds (computed once)."""
+        their arguments and outputs, and of the kernels themselves: a kernel may close over the
+        terrain, so two terrains' NLPs of one layout differ only there): equal for the NLPs of one
+        structure, whatever their bounds (computed once)."""
         if self._graph_hash is None:
             if self.recorded:
-                graph = self.assembled().graph.serialize()
+                assembled = self.assembled()
+                digest = hashlib.sha256(assembled.graph.serialize().encode())
+                for group in assembled.groups:
+                    digest.update(group.function.serialize().encode())
             else:
-                graph = ca.Function("nlp", [self.w], [self.f, self.g]).serialize()
-            self._graph_hash = hashlib.sha256(graph.encode()).hexdigest()
+                digest = hashlib.sha256(ca.Function("nlp", [self.w], [self.f, self.g]).serialize().encode())
+            self._graph_hash = digest.hexdigest()
         return self._graph_hash
 
     @property

@@ -15,7 +15,7 @@ point and bounds, recomputed for each plan (`NlpFormulation.initial_point`, mill
 entry serves every goal of a structure (a warm-start family, `baselines.warmstart.families`).
 
 The folder is ``<cache>/nlp`` beside the on-demand references (`wl_envs.reference.cache_root`);
-``WL_ENVS_NLP_CACHE=0`` turns the cache off. Entries are 25-520 MB; the least recently used beyond
+``WL_ENVS_NLP_CACHE=0`` turns the cache off. Entries are 25-75 MB; the least recently used beyond
 `MAX_BYTES` in all are deleted.
 
 A `CachedNlp` answers what `plan` and the feasibility check ask of an NLP; anything else
@@ -47,8 +47,9 @@ log = logging.getLogger("planners.to")
 
 CACHE_ENV = "WL_ENVS_NLP_CACHE"
 MAX_BYTES = 2 * 1024**3
-"""The cache's size budget [bytes]. Entries measured: 25-30 MB for Drive, 60 MB for TrotForward,
-520 MB for Rough (its heightfield's smoothed height function is in every kernel's graph)."""
+"""The cache's size budget [bytes]. Entries measured (session 25): 49 MB for TrotForward, 42 MB for
+the Gap and the Stairs, 54 MB for SlopeTrot, 71 MB for Rough (498 MB while its contact rows held
+the heightfield's smoothed height function inline, each row its own copy)."""
 FORMAT = 1
 
 

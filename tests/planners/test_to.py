@@ -200,10 +200,22 @@ def test_assembled_derivatives_are_casadis(params, lift):
         NlpFormulation(scenario, params, schedule, guess, config, symbols=ca.MX, record_kernels=True)
 
 
+def test_two_terrains_of_one_layout_do_not_share_a_solver():
+    """Drive and Slope have one layout, and their contact rows are kernels that close over the
+    terrain, so their graphs differ only in the kernels: the in-process solver cache's key
+    (`NlpFormulation.graph_hash`) holds the kernels too. Before it did, a Slope planned after a
+    Drive got the Drive's IPOPT, flat ground in its rows, and failed as infeasible."""
+    drive, slope = plan("Drive"), plan("Slope")
+    assert (len(drive.w), len(drive.lam_g)) == (len(slope.w), len(slope.lam_g))
+    assert drive.nlp.graph_hash != slope.nlp.graph_hash
+    assert slope.stats["success"] and slope.trajectory.base_pos[-1, 2] - slope.trajectory.base_pos[0, 2] > 0.05
+
+
 def test_a_config_without_kernel_rows_is_solved_unassembled():
-    """With no kernel calls to record (no dynamics, kinematic, torque or speed rows, no wheel
-    costs) `plan` solves the NLP with casadi's derivatives: the contact rows it has are met."""
-    config = TOConfig(constraints=("terrain", "rolling", "unilateral", "friction"), costs={"base_acc": 1e-3})
+    """With no kernel calls to record (only the base's continuity rows, no wheel costs; every
+    contact, dynamics, kinematic, torque and speed row is a kernel's) `plan` solves the NLP with
+    casadi's derivatives: the rows it has are met."""
+    config = TOConfig(constraints=("base_continuity",), costs={"base_acc": 1e-3})
     result = plan(make_scenario("Drive", duration=1.0, goal_xy=(0.8, 0.0)), config=config, check=False)
     assert not result.nlp.recorded and result.stats["success"]
     g = np.asarray(result.nlp.constraint_function()(result.w)).ravel()
