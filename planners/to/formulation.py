@@ -336,7 +336,7 @@ class NlpFormulation:
         self.layout = VariableLayout(symbols=symbols)
         self.kernels = Kernels()
         self._grad_h = None
-        self.cache: dict = {}  # expressions shared by constraint families (contact frames)
+        self.cache: dict = {}  # expressions shared by constraint families (the joint-speed terms)
         self._lifted_states: dict = {}  # by time expression: the lifted base states (`base_state_at`)
         self._lift_starts: list[tuple[str, object]] = []  # (block, expression) whose x0 is set at the end
         self._omega_fn = None
