@@ -113,16 +113,12 @@ def _solve_one(
     return True
 
 
-ONE_THREAD = {"OMP_NUM_THREADS": "1"}
-"""Set for a `wl-plan` process unless the caller set it: the BLAS under IPOPT's MUMPS otherwise runs
-a thread per core, which on this 2-core machine beside other work doubled TrotForward's solve
-(1.8-1.9 against 3.4-4.0 s, session 25; within the noise when the machine is idle). It takes effect
-because the BLAS is loaded with IPOPT, at the first solve."""
-
-
 def main(argv: list[str] | None = None) -> int:
-    for name, value in ONE_THREAD.items():
-        os.environ.setdefault(name, value)
+    # one BLAS thread unless the caller set it: the BLAS under IPOPT's MUMPS otherwise runs a thread
+    # per core, which on this 2-core machine beside other work doubled TrotForward's solve (1.8-1.9
+    # against 3.4-4.0 s, session 25; within the noise when idle). The BLAS loads with IPOPT, at the
+    # first solve, so setting it here takes effect.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
     parser = argparse.ArgumentParser(
         prog="wl-plan", description="Solve the TO of a scenario (thesis §2.2) and save its Trajectory (.npz + .json)."
     )
