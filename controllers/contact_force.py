@@ -34,7 +34,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from controllers.qp_terms import cross3
 from wl_envs.errors import ConfigError
+from wl_envs.robot.pin_model import fills_mass_matrix
 
 
 class ContactForceObserver:
@@ -59,7 +61,10 @@ class ContactForceObserver:
         self.dt, self.gain = float(dt), 1.0 / float(time_constant_s)
         self.v_joint = np.asarray(v_joint)
         self.leg_v = np.asarray(leg_v)  # (n, joints of a leg)
-        self._rows = 3 * np.arange(len(self.leg_v))[:, None] + np.arange(3)  # each wheel's rows of J_c
+        rows = 3 * np.arange(len(self.leg_v))[:, None] + np.arange(3)  # each wheel's rows of J_c
+        # each wheel's block of J_c (rows x its leg's columns) as positions in J_c's flat array
+        self._block = rows[:, :, None] * model.nv + self.leg_v[:, None, :]
+        self._full_mass_matrix = fills_mass_matrix(model)
         self.damping = np.asarray(model.damping).copy()
         self._lower = np.tril_indices(model.nv, -1)
         self.reset()
@@ -78,8 +83,9 @@ class ContactForceObserver:
         (`v_joint` order), the contact Jacobian (3n, nv) and the terrain normals (n, 3).
         Returns the loads (n,) [N]."""
         m, d = self.model, self.data
-        M = pin.crba(m, d, q)  # pinocchio 4 fills both triangles, older versions the upper one
-        M[self._lower] = M.T[self._lower]
+        M = pin.crba(m, d, q)
+        if not self._full_mass_matrix:  # pinocchio before 4 fills the upper triangle only
+            M[self._lower] = M.T[self._lower]
         p = M @ v
         if self._p0 is None:
             self._p0 = p
@@ -90,9 +96,14 @@ class ContactForceObserver:
         C = pin.computeCoriolisMatrix(m, d, q, v)
         g = pin.computeGeneralizedGravity(m, d, q)
         self._rate = C.T @ v - g - self.damping * v
-        # per leg, the least-squares force of J^T f = r (normal equations, 3 x 3 each)
-        J = contact_J[self._rows[:, :, None], self.leg_v[:, None, :]]  # (n, 3, joints)
-        r = self.residual[self.leg_v][..., None]  # (n, joints, 1)
-        self.forces = np.linalg.solve(J @ J.transpose(0, 2, 1), J @ r)[..., 0]
-        self.loads = np.sum(self.forces * normal, axis=1)
+        # per leg, the least-squares force of J^T f = r: f = (J J^T)^-1 J r, the 3 x 3 inverse
+        # by its adjugate (rows a_i x a_j; np.linalg.solve on 4 systems costs 30 us a tick)
+        J = np.take(contact_J, self._block)  # (n, 3, joints)
+        b = np.einsum("nij,nj->ni", J, self.residual[self.leg_v])  # J r, (n, 3)
+        A = np.einsum("nij,nkj->nik", J, J)  # J J^T, (n, 3, 3)
+        a0, a1, a2 = A[:, 0], A[:, 1], A[:, 2]
+        adj = np.stack([cross3(a1, a2), cross3(a2, a0), cross3(a0, a1)], axis=2)  # A^-1 det A
+        det = np.einsum("ni,ni->n", a0, adj[:, :, 0])
+        self.forces = np.einsum("nij,nj->ni", adj, b) / det[:, None]
+        self.loads = np.einsum("ni,ni->n", self.forces, normal)
         return self.loads

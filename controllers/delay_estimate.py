@@ -119,12 +119,11 @@ class DelayEstimate:
         full = len(self._v) > self.window and len(self._c) == self._c.maxlen
         if full:
             c = np.array(self._c)  # c[-1] = c_k, c[-1 - i] = c_(k - i)
-            n, W = len(c), self.window
-            d = np.arange(self.max_steps)
-            expected = self.dt * (c[n - 1 - d] - c[n - 1 - d - W])  # (max_steps, n_joints)
-            change = self._v[-1] - self._v[0]
-            self.cost += np.linalg.norm(change - expected, axis=1)
-            d_hat = self.estimate
+            W = self.window
+            expected = self.dt * (c[: W - 1 : -1] - c[-1 - W :: -1])  # (max_steps, n_joints): d = 0, 1, ..
+            residual = self._v[-1] - self._v[0] - expected
+            self.cost += np.sqrt(np.einsum("dj,dj->d", residual, residual))
+            d_hat = int(self.cost.argmin())  # `estimate` (argmin is 0 on all-zero costs too)
             use = self.ticks >= self.settle and d_hat >= self.min_steps and self.ratio >= self.min_ratio
             want = d_hat if use else 0
             self._held = self._held + 1 if want == self._want else 0

@@ -199,8 +199,8 @@ class FrictionEstimate:
         v = pin.difference(self.model, self._q[0], q) / (self.window * self.dt)
         v[self.spin_idx] = self._spin.mean()
         vc = (contact_J @ v).reshape(n, 3)
-        vt = self._vt = vc - np.sum(vc * normal, axis=1, keepdims=True) * normal
-        out[held] = np.linalg.norm(vt[held], axis=1)
+        vt = self._vt = vc - np.einsum("ni,ni->n", vc, normal)[:, None] * normal
+        out[held] = np.sqrt(np.einsum("ni,ni->n", vt, vt))[held]
         return out
 
     def opposes(self, normal: np.ndarray) -> np.ndarray:
@@ -243,14 +243,14 @@ class FrictionEstimate:
             self._loaded = np.where(loaded, (0 if self._loaded is None else self._loaded) + 1, 0)
         self._since += 1
         speeds = self.slip_speeds(q, contact_J, normal)
-        if np.any(np.isfinite(speeds)):
-            self.slip_speed_max = max(self.slip_speed_max, float(np.nanmax(speeds)))
+        fastest = max((x for x in speeds.tolist() if x == x), default=0.0)  # NaN != NaN: skipped
+        self.slip_speed_max = max(self.slip_speed_max, fastest)
         over = speeds > self.slip_speed
         if load is not None:
             over &= self._loaded > self.window
         if over.any():
             over &= self.opposes(normal)
-        self._slipping = self._slipping + 1 if np.any(over) else 0
+        self._slipping = self._slipping + 1 if over.any() else 0
         if self._slipping >= self.persistence and self._since >= self.refractory and self.believed > self.mu_min:
             self.believed = max(self.mu_min, self.decrease * self.believed)
             self.slips += 1

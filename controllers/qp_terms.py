@@ -24,10 +24,17 @@ import numpy as np
 from controllers.qp import INF, QpProblem
 from wl_envs.constants import FRICTION_FACETS
 
+_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for 3-vectors, without `np.cross`'s per-call overhead (tens of us)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+def cross3(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+    """a x b along `axis` (length 3; the other axes broadcast), without `np.cross`'s per-call
+    overhead (tens of us): component i is ``a[i+1] b[i+2] - a[i+2] b[i+1]``, indices mod 3."""
+    if np.ndim(a) == 1 and np.ndim(b) == 1:
+        return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    before = (slice(None),) * (axis % max(np.ndim(a), np.ndim(b)))
+    nxt, after = (*before, _NEXT), (*before, _AFTER)
+    return a[nxt] * b[after] - a[after] * b[nxt]
 
 
 @cache

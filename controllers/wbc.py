@@ -61,7 +61,7 @@ from wl_envs.errors import ConfigError
 from wl_envs.robot.builder import BASE_BODY
 from wl_envs.robot.control_model import ControlModel
 from wl_envs.robot.indices import LEG_JOINT_SLOTS, WHEEL_JOINT_SLOTS
-from wl_envs.robot.pin_model import skew
+from wl_envs.robot.pin_model import fills_mass_matrix
 from wl_envs.terrain import Terrain
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -251,6 +251,7 @@ class WholeBodyController:
         self.tau_max = np.array(model.torque_limits)
         self._zero_v = np.zeros(m.nv)
         self._lower = np.tril_indices(m.nv, -1)
+        self._full_mass_matrix = fills_mass_matrix(m)
         n_wheels = len(self.wheel_frame)
         self.layout = VariableLayout(qdd=m.nv, f=3 * n_wheels)
         wheels = range(n_wheels)
@@ -339,16 +340,21 @@ class WholeBodyController:
         )
 
     def measure(self, q: np.ndarray, v: np.ndarray, target: WbcTarget) -> WbcState:
-        """The `WbcState` at (q, v): dynamics, frames and the contact state `target` implies."""
+        """The `WbcState` at (q, v): dynamics, frames and the contact state `target` implies.
+
+        On every tick: the four wheels' Jacobians and drifts are stacked and their contact
+        points' rows formed in one pass each (a loop over the wheels cost as much again)."""
         cfg, model, data = self.config, self.model, self.data
         pin.computeAllTerms(model, data, q, v)
-        M = data.M.copy()  # pinocchio fills the upper triangle
-        M[self._lower] = M.T[self._lower]
+        M = data.M.copy()
+        if not self._full_mass_matrix:  # pinocchio before 4 fills the upper triangle only
+            M[self._lower] = M.T[self._lower]
         h = data.nle + self.damping * v
         pin.forwardKinematics(model, data, q, v, self._zero_v)  # frame accelerations at qdd = 0
         pin.updateFramePlacements(model, data)
         bf = self.base_frame
-        centres = np.array([data.oMf[f].translation for f in self.wheel_frame])
+        frames = self.wheel_frame
+        centres = np.array([data.oMf[f].translation for f in frames])
         normals = self.terrain.normal(centres[:, 0], centres[:, 1])
         heights = self.terrain.height(centres[:, 0], centres[:, 1])
         r = self.params.wheel_radius
@@ -359,21 +365,18 @@ class WholeBodyController:
         ref_contact = np.asarray(target.contact, bool)
         contact = effective_contact(ref_contact, clearance, descending, cfg.late_touchdown_m, cfg.early_touchdown_m)
         contact = estimate.update(ref_contact, contact, measured)
-        n_wheels = len(self.wheel_frame)
-        Jc = np.zeros((3 * n_wheels, model.nv))
-        drift = np.zeros(3 * n_wheels)
-        wheel_J, wheel_drift, wheel_vel = [], [], []
-        for k, f in enumerate(self.wheel_frame):
-            Jw = pin.getFrameJacobian(model, data, f, _LWA)
-            aw = pin.getFrameClassicalAcceleration(model, data, f, _LWA)
-            # the rolling radius: MuJoCo puts the contact at mid-penetration, (r + h_centre) / 2
-            r_eff = min(r, max(r - 0.01, 0.5 * (r + measured[k] + r)))
-            r_c = -r_eff * normals[k]
-            Jc[3 * k : 3 * k + 3] = Jw[:3] - skew(r_c) @ Jw[3:]
-            drift[3 * k : 3 * k + 3] = aw.linear + cross3(aw.angular, r_c)
-            wheel_J.append(Jw)
-            wheel_drift.append(aw)
-            wheel_vel.append(None if contact[k] else pin.getFrameVelocity(model, data, f, _LWA))
+        wheel_J = np.array([pin.getFrameJacobian(model, data, f, _LWA) for f in frames])  # (n, 6, nv)
+        wheel_drift = [pin.getFrameClassicalAcceleration(model, data, f, _LWA) for f in frames]
+        # the rolling radius: MuJoCo puts the contact at mid-penetration, (r + h_centre) / 2
+        r_eff = np.minimum(r, np.maximum(r - 0.01, 0.5 * (r + measured + r)))
+        r_c = -r_eff[:, None] * normals  # (n, 3): the contact point from the wheel centre
+        # J_c = J_lin - [r_c]x J_ang and a_c = a_lin + alpha x r_c, for the four wheels at once
+        Jc = wheel_J[:, :3] - cross3(r_c[:, :, None], wheel_J[:, 3:], axis=1)
+        lin = np.array([a.linear for a in wheel_drift])
+        drift = lin + cross3(np.array([a.angular for a in wheel_drift]), r_c)
+        wheel_vel = [
+            None if c else pin.getFrameVelocity(model, data, f, _LWA) for f, c in zip(frames, contact, strict=True)
+        ]
         return WbcState(
             q=q,
             v=v,
@@ -390,8 +393,8 @@ class WholeBodyController:
             wheel_J=wheel_J,
             wheel_drift=wheel_drift,
             wheel_vel=wheel_vel,
-            contact_J=Jc,
-            contact_drift=drift,
+            contact_J=Jc.reshape(-1, model.nv),
+            contact_drift=drift.reshape(-1),
         )
 
     def _fail(self, t0: float, status: str, contact: np.ndarray, solve_time: float, limits=None) -> WbcOutput:

@@ -35,7 +35,7 @@ class WbcState:
         wheel_centre, normal: Shape (n_wheels, 3): wheel centres [m], terrain normals there.
         clearance: Shape (n_wheels,): wheel height over the terrain along the normal [m].
         contact: Shape (n_wheels,) bool: the contact state used (`effective_contact`).
-        wheel_J: per wheel, Shape (6, nv), the wheel body's frame Jacobian.
+        wheel_J: Shape (n_wheels, 6, nv): each wheel body's frame Jacobian.
         wheel_drift: per wheel, its classical acceleration at qdd = 0 (`pin.Motion`).
         wheel_vel: per wheel, its velocity (`pin.Motion`), None for wheels in contact.
         contact_J: Shape (3 n_wheels, nv): Jacobian of each wheel's contact point (the wheel
@@ -56,7 +56,7 @@ class WbcState:
     normal: np.ndarray
     clearance: np.ndarray
     contact: np.ndarray
-    wheel_J: list
+    wheel_J: np.ndarray
     wheel_drift: list
     wheel_vel: list
     contact_J: np.ndarray

@@ -38,6 +38,17 @@ def quat_wxyz_to_matrix(q: np.ndarray) -> np.ndarray:
     )
 
 
+def fills_mass_matrix(model: pin.Model) -> bool:
+    """Whether this pinocchio's `crba` and `computeAllTerms` fill both triangles of the mass
+    matrix (pinocchio 4 does; earlier versions fill the upper one and the caller mirrors it):
+    checked once, at a random configuration."""
+    data = model.createData()
+    q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+    pin.computeAllTerms(model, data, q, np.zeros(model.nv))
+    M = pin.crba(model, model.createData(), q)
+    return bool(np.array_equal(data.M, data.M.T) and np.array_equal(M, M.T))
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """The matrix [v]x with [v]x u = v x u. Shape (3, 3)."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
