@@ -87,10 +87,9 @@ class ContactEstimate:
         if self.first:  # the episode starts on the wheels the reference has down
             held, self.first = ref_contact, False
         contact = np.asarray(contact, bool) | held
-        first = contact & ~self.known
-        self.offset[first] = clearance[first]  # the first touch sets it, the filter follows
-        self.offset[contact] += self.alpha * (clearance[contact] - self.offset[contact])
-        np.clip(self.offset, -self.max_offset_m, self.max_offset_m, out=self.offset)
+        offset = np.where(contact & ~self.known, clearance, self.offset)  # the first touch sets it
+        offset = np.where(contact, offset + self.alpha * (clearance - offset), offset)  # the filter follows
+        self.offset = np.minimum(np.maximum(offset, -self.max_offset_m), self.max_offset_m)
         self.known |= contact
         self.latched = contact & ref_contact
         return contact

@@ -26,6 +26,7 @@ import pinocchio as pin
 
 from controllers.mpc import FeedbackMpc, MpcConfig
 from controllers.policy import WbcPolicy
+from controllers.qp_terms import cross3
 from controllers.reference import ControlReference
 from controllers.replanning import ReplanConfig, Replanner, splice
 from controllers.wbc import WbcConfig, WbcTarget
@@ -66,6 +67,7 @@ class ExpertPolicy(WbcPolicy):
             else None
         )
         self._initial = (self.trajectory, self.joints, self.reference)
+        self._gravity = self.control_model.gravity_W  # [m/s^2], world frame
 
     def set_friction(self, mu: float) -> None:
         super().set_friction(mu)
@@ -152,12 +154,12 @@ class ExpertPolicy(WbcPolicy):
             change = (plan.rolling(t, x) - ref_rate) / mpc.wheel_radius
             joint_vel = ref.joint_vel.copy()
             joint_vel[WHEEL_JOINT_SLOTS] += np.where(np.asarray(ref.contact, bool), change, 0.0)
-        moment = np.cross(points - com, force).sum(axis=0)  # one call: np.cross costs ~50 us each
+        moment = cross3(points - com, force).sum(axis=0)
         I_W = R @ mpc.inertia_B @ R.T
         return WbcTarget(
             base_pos=xs[0:3],
             base_vel=xs[6:9],
-            base_acc=force.sum(axis=0) / mpc.mass + self.control_model.gravity_W,
+            base_acc=force.sum(axis=0) / mpc.mass + self._gravity,
             base_R=euler_to_matrix(xs[3:6]),
             base_omega=xs[9:12],
             base_alpha=np.linalg.solve(I_W, moment),

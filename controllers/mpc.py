@@ -61,6 +61,7 @@ every stored entry, zero or not.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -228,7 +229,7 @@ class MpcPlan:
 
     def interval(self, t: float) -> tuple[int, float]:
         s = (t - self.t0) / self.knot_dt
-        j = min(max(int(np.floor(s + 1e-9)), 0), len(self.u) - 1)
+        j = min(max(math.floor(s + 1e-9), 0), len(self.u) - 1)
         return j, min(max(s - j, 0.0), 1.0)
 
     def intervals(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

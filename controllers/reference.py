@@ -21,6 +21,8 @@ from wl_envs.rotations import euler_rate_to_angular_velocity, euler_to_matrix
 from wl_envs.terrain import Terrain
 from wl_envs.trajectory import Trajectory
 
+_TARGET_FIELDS = tuple(f.name for f in fields(WbcTarget))  # `ControlReference.target`'s rows, in order
+
 
 def _hermite_resample(t_src, x, v, t_dst):
     """Cubic Hermite through (x, v) at `t_src`, evaluated at `t_dst` (clipped to the span).
@@ -135,4 +137,4 @@ class ControlReference:
         """The WBC target at grid index `k` (clipped to the grid); arrays are views. Every
         `WbcTarget` field is the row k of the attribute of the same name."""
         k = min(max(int(k), 0), self.n - 1)
-        return WbcTarget(**{f.name: getattr(self, f.name)[k] for f in fields(WbcTarget)})
+        return WbcTarget(*[getattr(self, name)[k] for name in _TARGET_FIELDS])

@@ -33,8 +33,10 @@ failure (`WholeBodyController.failures`); NaN never leaves this module.
 
 from __future__ import annotations
 
+import copy
+import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -299,11 +301,12 @@ class WholeBodyController:
         """Torques for the pinocchio state (q (nq,), v (nv,)) tracking `target`."""
         t0 = time.perf_counter()
         self.ticks += 1
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        if not math.isfinite(q.sum() + v.sum()):  # a NaN or an infinity anywhere (or an overflow)
             return self._fail(t0, "non-finite state", target.contact, 0.0)
         state = self.last_state = self.measure(q, v, target)
         if self.contact_estimate.known.any():  # a swinging wheel aims at the ground it has felt
-            target = replace(target, wheel_centre=target.wheel_centre + self.contact_estimate.shift())
+            target = copy.copy(target)  # (dataclasses.replace costs 30 us)
+            target.wheel_centre = target.wheel_centre + self.contact_estimate.shift()
         t_kin = time.perf_counter()
         self.last_problem = assemble(  # kept for benchmarks and tests
             self.layout,

@@ -151,7 +151,7 @@ class ObservationMap:
         sl = self.slices
         k = min(max(round(float(o[sl["phase"]][0]) * self.duration / self.control_dt), 0), self.max_episode_steps)
         quat = o[sl["quat"]]
-        quat = quat / np.linalg.norm(quat)
+        quat = quat / math.sqrt(quat @ quat)  # np.linalg.norm's own arithmetic, without its checks
         w, x, y, z = quat
         yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         c, s = math.cos(yaw), math.sin(yaw)

@@ -13,6 +13,15 @@ import numpy as np
 def euler_to_matrix(euler: np.ndarray) -> np.ndarray:
     """R_WB from (roll, pitch, yaw). Shape (..., 3, 3)."""
     e = np.asarray(euler, dtype=float)
+    if e.ndim == 1:  # one rotation (every control tick): the same products on Python floats
+        (cr, cp, cy), (sr, sp, sy) = np.cos(e).tolist(), np.sin(e).tolist()
+        return np.array(
+            [
+                [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                [-sp, cp * sr, cp * cr],
+            ]
+        )
     cr, sr = np.cos(e[..., 0]), np.sin(e[..., 0])
     cp, sp = np.cos(e[..., 1]), np.sin(e[..., 1])
     cy, sy = np.cos(e[..., 2]), np.sin(e[..., 2])
@@ -32,6 +41,9 @@ def euler_to_matrix(euler: np.ndarray) -> np.ndarray:
 def matrix_to_euler(R: np.ndarray) -> np.ndarray:
     """(roll, pitch, yaw) of R_WB, pitch in [-pi/2, pi/2]. Shape (..., 3)."""
     R = np.asarray(R, dtype=float)
+    if R.ndim == 2:  # one rotation: one arctan2 call for both angles
+        roll, yaw = np.arctan2(R[[2, 1], [1, 0]], R[[2, 0], [2, 0]]).tolist()
+        return np.array([roll, float(np.arcsin(min(max(-R[2, 0], -1.0), 1.0))), yaw])
     roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
     pitch = np.arcsin(np.clip(-R[..., 2, 0], -1.0, 1.0))
     yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
@@ -41,6 +53,15 @@ def matrix_to_euler(R: np.ndarray) -> np.ndarray:
 def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
     """Rotation matrix of unit quaternions (w, x, y, z). Shape (..., 3, 3)."""
     q = np.asarray(quat, dtype=float)
+    if q.ndim == 1:  # one rotation (every control tick): the same products on Python floats
+        w, x, y, z = q.tolist()
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     R = np.empty((*q.shape[:-1], 3, 3))
     R[..., 0, 0] = 1 - 2 * (y * y + z * z)

@@ -24,18 +24,7 @@ from wl_envs.errors import UnknownNameError
 from wl_envs.robot.builder import ROOT_JOINT, robot_mjcf_path
 from wl_envs.robot.indices import JOINT_NAMES
 from wl_envs.robot.params import LEGS, RobotParams
-
-
-def quat_wxyz_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z). Shape (3, 3)."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+from wl_envs.rotations import quat_to_matrix
 
 
 def fills_mass_matrix(model: pin.Model) -> bool:
@@ -103,7 +92,7 @@ class PinRobot:
         self, qpos: np.ndarray, qvel: np.ndarray, qvel_joint: np.ndarray, qpos_root: int = 0, qvel_root: int = 0
     ) -> np.ndarray:
         """Pinocchio velocity from MuJoCo's qvel (linear base velocity rotated into B). Shape (22,)."""
-        R = quat_wxyz_to_matrix(qpos[qpos_root + 3 : qpos_root + 7])
+        R = quat_to_matrix(qpos[qpos_root + 3 : qpos_root + 7])
         v = np.empty(self.model.nv)
         v[0:3] = R.T @ qvel[qvel_root : qvel_root + 3]
         v[3:6] = qvel[qvel_root + 3 : qvel_root + 6]
