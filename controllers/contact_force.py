@@ -34,7 +34,6 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from controllers.qp_terms import cross3
 from wl_envs.errors import ConfigError
 from wl_envs.robot.pin_model import fills_mass_matrix
 
@@ -96,14 +95,9 @@ class ContactForceObserver:
         C = pin.computeCoriolisMatrix(m, d, q, v)
         g = pin.computeGeneralizedGravity(m, d, q)
         self._rate = C.T @ v - g - self.damping * v
-        # per leg, the least-squares force of J^T f = r: f = (J J^T)^-1 J r, the 3 x 3 inverse
-        # by its adjugate (rows a_i x a_j; np.linalg.solve on 4 systems costs 30 us a tick)
+        # per leg, the least-squares force of J^T f = r (normal equations, 3 x 3 each)
         J = np.take(contact_J, self._block)  # (n, 3, joints)
-        b = np.einsum("nij,nj->ni", J, self.residual[self.leg_v])  # J r, (n, 3)
-        A = np.einsum("nij,nkj->nik", J, J)  # J J^T, (n, 3, 3)
-        a0, a1, a2 = A[:, 0], A[:, 1], A[:, 2]
-        adj = np.stack([cross3(a1, a2), cross3(a2, a0), cross3(a0, a1)], axis=2)  # A^-1 det A
-        det = np.einsum("ni,ni->n", a0, adj[:, :, 0])
-        self.forces = np.einsum("nij,nj->ni", adj, b) / det[:, None]
-        self.loads = np.einsum("ni,ni->n", self.forces, normal)
+        r = self.residual[self.leg_v][..., None]  # (n, joints, 1)
+        self.forces = np.linalg.solve(J @ J.transpose(0, 2, 1), J @ r)[..., 0]
+        self.loads = (self.forces * normal).sum(axis=1)
         return self.loads

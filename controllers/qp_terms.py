@@ -28,13 +28,13 @@ _NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 
 def cross3(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
-    """a x b along `axis` (length 3; the other axes broadcast), without `np.cross`'s per-call
-    overhead (tens of us): component i is ``a[i+1] b[i+2] - a[i+2] b[i+1]``, indices mod 3."""
+    """a x b along `axis` (length 3 in both; the other axes broadcast), without `np.cross`'s
+    per-call overhead (tens of us): component i is ``a[i+1] b[i+2] - a[i+2] b[i+1]``, indices
+    mod 3, np.cross's arithmetic."""
     if np.ndim(a) == 1 and np.ndim(b) == 1:
         return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-    before = (slice(None),) * (axis % max(np.ndim(a), np.ndim(b)))
-    nxt, after = (*before, _NEXT), (*before, _AFTER)
-    return a[nxt] * b[after] - a[after] * b[nxt]
+    a, b = np.asarray(a), np.asarray(b)
+    return a.take(_NEXT, axis) * b.take(_AFTER, axis) - a.take(_AFTER, axis) * b.take(_NEXT, axis)
 
 
 @cache
@@ -76,9 +76,14 @@ class VariableLayout:
             self.blocks[name] = slice(start, start + int(n))
             start += int(n)
         self.size = start
+        self._unbounded = (np.full(start, -INF), np.full(start, INF))
 
     def __getitem__(self, name: str) -> slice:
         return self.blocks[name]
+
+    def unbounded(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fresh (lower, upper) bounds of x, -`INF` and `INF`: copies of arrays made once."""
+        return self._unbounded[0].copy(), self._unbounded[1].copy()
 
     def columns(self, block: str, cols: slice | None) -> slice:
         """Columns of x for `cols` (a slice within `block`, None for all of it)."""
@@ -137,6 +142,7 @@ def assemble(
     constraint rows stacked in the order given, bounds intersected (unbounded: +-`INF`)."""
     n = layout.size
     H = np.zeros((n, n))
+    diagonal = H.reshape(-1)[:: n + 1]  # a view: H's diagonal entries, added to in place
     g = np.zeros(n)
     blocks = layout.blocks
     for o in objectives:
@@ -149,10 +155,10 @@ def assemble(
                 g[s] += o.c
         else:
             idx = o.cols if s.start == 0 else o.cols + s.start
-            H[idx, idx] += o.H
+            diagonal[idx] += o.H
             if o.c is not None:
                 g[idx] += o.c
-    lo, hi = np.full(n, -INF), np.full(n, INF)
+    lo, hi = layout.unbounded()
     for b in bounds:
         s = layout.columns(b.block, b.cols)
         lo[s] = np.maximum(lo[s], b.lo)

@@ -256,21 +256,26 @@ class TorqueLimits:
 
     def __init__(self, v_idx: np.ndarray, tau_max: np.ndarray, envelopes=None):
         self.v_idx, self.tau_max, self.envelopes = v_idx, tau_max, envelopes
+        self._last: tuple = (None, None, None)  # (state, limits, the rows' blocks) of the last state seen
+
+    def _of(self, s: WbcState) -> tuple:
+        """The limits and (M_j, -J_c,j^T, h_j) at `s`, computed once per state (the WBC asks for
+        both at every tick)."""
+        if self._last[0] is not s:
+            j = self.v_idx
+            limits = (-self.tau_max, self.tau_max) if self.envelopes is None else self.envelopes.limits(s.v[j])
+            self._last = (s, limits, (s.M[j], -s.contact_J[:, j].T, s.h[j]))
+        return self._last
 
     def limits(self, s: WbcState) -> tuple[np.ndarray, np.ndarray]:
         """(lowest, highest) joint torque [N m] at the state `s`."""
-        if self.envelopes is None:
-            return -self.tau_max, self.tau_max
-        return self.envelopes.limits(s.v[self.v_idx])
+        return self._of(s)[1]
 
     def compute(self, s: WbcState, target) -> Constraint:
-        j = self.v_idx
-        hj = s.h[j]
-        low, high = self.limits(s)
-        A = (("qdd", None, s.M[j]), ("f", None, -s.contact_J[:, j].T))
-        return Constraint(A, low - hj, high - hj, soft=True)
+        _, (low, high), (Mj, JcT, hj) = self._of(s)
+        return Constraint((("qdd", None, Mj), ("f", None, JcT)), low - hj, high - hj, soft=True)
 
     def torques(self, s: WbcState, qdd: np.ndarray, f: np.ndarray) -> np.ndarray:
         """The joint torques [N m] the rows bound, at a solution (qdd, f)."""
-        j = self.v_idx
-        return s.M[j] @ qdd + s.h[j] - s.contact_J[:, j].T @ f
+        _, _, (Mj, JcT, hj) = self._of(s)
+        return Mj @ qdd + hj + JcT @ f

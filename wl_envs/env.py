@@ -572,19 +572,24 @@ class WheeledLeggedEnv(gym.Env):
         """Contact force of the terrain on each wheel, world frame [N]. Shape (4, 3)."""
         d = self.data
         out = np.zeros((4, 3))
-        if not d.ncon:
+        n = d.ncon
+        if not n:
             return out
-        wrench = np.zeros(6)
-        wheel = self._wheel_of_geom[d.contact.geom[: d.ncon]]  # (ncon, 2): wheel index or -1
-        frames = d.contact.frame[: d.ncon]
-        for c in np.flatnonzero((wheel >= 0).any(axis=1)):
-            mujoco.mj_contactForce(self.model, d, int(c), wrench)
-            # the contact frame's rows are its axes in the world; the force acts on geom[1]
-            f = frames[c].reshape(3, 3).T @ wrench[:3]
-            if wheel[c, 1] >= 0:
-                out[wheel[c, 1]] += f
-            if wheel[c, 0] >= 0:
-                out[wheel[c, 0]] -= f
+        wheel = self._wheel_of_geom[d.contact.geom[:n]]  # (ncon, 2): wheel index or -1
+        address = d.contact.efc_address[:n]
+        mine = (wheel >= 0).any(axis=1) & (address >= 0)
+        if not mine.any():
+            return out
+        # elliptic cones (`wl_envs.scene`): a contact's force in its own frame is its first three
+        # constraint forces (what mj_contactForce copies); the frame's rows are its axes in the
+        # world, and the force acts on geom[1]
+        local = d.efc_force[address[mine, None] + np.arange(3)]
+        f = np.einsum("nji,nj->ni", d.contact.frame[:n][mine].reshape(-1, 3, 3), local)
+        wheel = wheel[mine]
+        on = wheel[:, 1] >= 0
+        np.add.at(out, wheel[on, 1], f[on])
+        on = wheel[:, 0] >= 0
+        np.add.at(out, wheel[on, 0], -f[on])
         return out
 
     def _get_obs(self) -> np.ndarray:

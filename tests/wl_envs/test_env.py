@@ -184,6 +184,36 @@ def test_stands_five_seconds_under_a_pd_hold():
     assert forces[:, 2].sum() == pytest.approx(env.robot.total_mass * STANDARD_GRAVITY, rel=1e-3)
 
 
+def test_wheel_contact_forces_are_mujocos_contact_forces():
+    """The vectorized read of the wheels' contact forces equals MuJoCo's own mj_contactForce,
+    contact by contact, rotated to the world and summed per wheel (a pd hold that folds the legs
+    a little, so the wheels also meet the ground off their lowest point)."""
+    import mujoco
+
+    env = gym.make("wl_envs/Gap-v0", action_mode="pd", reference="kinematic").unwrapped
+    env.reset(seed=3)
+    action = np.zeros(16)
+    action[WHEEL_JOINT_SLOTS] = 0.2
+    wrench, checked = np.zeros(6), 0
+    for _ in range(60):
+        env.step(action)
+        d = env.data
+        expected = np.zeros((4, 3))
+        for c in range(d.ncon):
+            wheels = [env._wheel_of_geom[g] for g in d.contact.geom[c]]
+            if max(wheels) < 0:
+                continue
+            mujoco.mj_contactForce(env.model, d, c, wrench)
+            f = d.contact.frame[c].reshape(3, 3).T @ wrench[:3]
+            if wheels[1] >= 0:
+                expected[wheels[1]] += f
+            if wheels[0] >= 0:
+                expected[wheels[0]] -= f
+        checked += int(np.abs(expected).max() > 1.0)
+        np.testing.assert_allclose(env.wheel_contact_forces(), expected, rtol=1e-12, atol=1e-9)
+    assert checked >= 50  # the wheels carried load on (nearly) every step
+
+
 def test_drives_forward_when_the_wheels_spin():
     env = gym.make("wl_envs/Drive-v0", action_mode="pd").unwrapped
     env.reset(seed=0)
