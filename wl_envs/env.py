@@ -34,6 +34,9 @@ _DIVERGENCE_WARNINGS = (
 REWARD_TERMS = ("reward_tracking_position", "reward_tracking_orientation", "reward_alive", "reward_ctrl")
 
 
+_XYZ, _WHEELS = np.arange(3), np.arange(4)  # `wheel_contact_forces`' index grids
+
+
 class WheeledLeggedEnv(gym.Env):
     """A wheeled-legged quadruped tracking the reference trajectory of a scenario.
 
@@ -571,26 +574,21 @@ class WheeledLeggedEnv(gym.Env):
     def wheel_contact_forces(self) -> np.ndarray:
         """Contact force of the terrain on each wheel, world frame [N]. Shape (4, 3)."""
         d = self.data
-        out = np.zeros((4, 3))
         n = d.ncon
         if not n:
-            return out
-        wheel = self._wheel_of_geom[d.contact.geom[:n]]  # (ncon, 2): wheel index or -1
-        address = d.contact.efc_address[:n]
-        mine = (wheel >= 0).any(axis=1) & (address >= 0)
-        if not mine.any():
-            return out
+            return np.zeros((4, 3))
+        con = d.contact
+        wheel = self._wheel_of_geom[con.geom[:n]]  # (ncon, 2): wheel index or -1
+        address = con.efc_address[:n]
         # elliptic cones (`wl_envs.scene`): a contact's force in its own frame is its first three
         # constraint forces (what mj_contactForce copies); the frame's rows are its axes in the
         # world, and the force acts on geom[1]
-        local = d.efc_force[address[mine, None] + np.arange(3)]
-        f = np.einsum("nji,nj->ni", d.contact.frame[:n][mine].reshape(-1, 3, 3), local)
-        wheel = wheel[mine]
-        on = wheel[:, 1] >= 0
-        np.add.at(out, wheel[on, 1], f[on])
-        on = wheel[:, 0] >= 0
-        np.add.at(out, wheel[on, 0], -f[on])
-        return out
+        local = d.efc_force[np.maximum(address, 0)[:, None] + _XYZ]
+        world = (local[:, None, :] @ con.frame[:n].reshape(n, 3, 3))[:, 0]
+        # each contact's sign on each wheel: +1 on geom[1]'s, -1 on geom[0]'s
+        sign = (wheel[:, 1, None] == _WHEELS).astype(float) - (wheel[:, 0, None] == _WHEELS)
+        sign[address < 0] = 0.0  # a contact outside the constraints carries nothing
+        return sign.T @ world
 
     def _get_obs(self) -> np.ndarray:
         """The observation now (`wl_envs.observation.ObservationMap.encode`)."""
