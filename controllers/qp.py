@@ -17,6 +17,7 @@ the only one with soft rows (`benchmarks/wbc_benchmark.py` compares them).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -73,7 +74,7 @@ def _daqp(p: QpProblem) -> QpResult:
     t0 = time.perf_counter()
     x, _, flag, info = daqp.solve(p.H, p.g, p.A, upper, lower, sense, rho_soft=_DAQP_RHO_SOFT)
     dt = time.perf_counter() - t0
-    ok = flag in (1, 2) and bool(np.all(np.isfinite(x)))  # 2: optimal with soft rows violated
+    ok = flag in (1, 2) and math.isfinite(np.sum(x))  # 2: optimal with soft rows violated; a NaN or inf sums to one
     return QpResult(np.asarray(x) if ok else None, ok, f"daqp exitflag {flag}", dt, int(info["iterations"]))
 
 

@@ -33,7 +33,6 @@ failure (`WholeBodyController.failures`); NaN never leaves this module.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from dataclasses import dataclass
@@ -305,8 +304,9 @@ class WholeBodyController:
             return self._fail(t0, "non-finite state", target.contact, 0.0)
         state = self.last_state = self.measure(q, v, target)
         if self.contact_estimate.known.any():  # a swinging wheel aims at the ground it has felt
-            target = copy.copy(target)  # (dataclasses.replace costs 30 us)
-            target.wheel_centre = target.wheel_centre + self.contact_estimate.shift()
+            shifted = object.__new__(WbcTarget)  # a shallow copy (copy.copy and dataclasses.replace cost 10-30 us)
+            shifted.__dict__.update(target.__dict__, wheel_centre=target.wheel_centre + self.contact_estimate.shift())
+            target = shifted
         t_kin = time.perf_counter()
         self.last_problem = assemble(  # kept for benchmarks and tests
             self.layout,
@@ -323,11 +323,11 @@ class WholeBodyController:
             return self._fail(t0, result.status, contact, result.solve_time_s, (low, high))
         qdd, f = result.x[self.layout["qdd"]], result.x[self.layout["f"]]
         tau = self.torque_limits.torques(state, qdd, f)
-        if not np.all(np.isfinite(tau)):
+        if not math.isfinite(tau.sum()):
             return self._fail(t0, "non-finite torques", contact, result.solve_time_s, (low, high))
         excess = np.maximum(low - tau, tau - high)
         slack = float(max(0.0, excess.max()))
-        tau = np.clip(tau, low, high)
+        tau = np.minimum(np.maximum(tau, low), high)  # np.clip's values, at a third of its cost
         self.last_tau = tau
         return WbcOutput(
             tau,

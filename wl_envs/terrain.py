@@ -40,6 +40,13 @@ def _xp(*values: Any):
     return ca if any(isinstance(v, (ca.SX, ca.MX, ca.DM)) for v in values) else np
 
 
+def _broadcast(x, y) -> tuple[np.ndarray, np.ndarray]:
+    """x and y as float arrays of one shape (`np.broadcast_arrays`, skipped when the shapes
+    already agree: the controllers ask for the four wheels' points at every tick)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    return (x, y) if x.shape == y.shape else tuple(np.broadcast_arrays(x, y))
+
+
 def _sigmoid(u, xp):
     return 0.5 * (1 + xp.tanh(u))
 
@@ -127,14 +134,14 @@ class Terrain:
 
     def normal(self, x, y) -> np.ndarray:
         """Unit normal of the simulated surface. Shape (..., 3)."""
-        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, y = _broadcast(x, y)
         n = np.zeros((*x.shape, 3))
         n[..., 2] = 1.0
         return n
 
     def edge_distance(self, x, y) -> np.ndarray:
         """Distance from (x, y) to the nearest edge or kink of the exact surface [m]."""
-        x, _ = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, _ = _broadcast(x, y)
         return np.full(x.shape, np.inf)
 
     # -- the planner's smoothed surface --------------------------------------------------------
@@ -145,7 +152,7 @@ class Terrain:
     def gradient_smooth(self, x, y) -> np.ndarray:
         """(dh/dx, dh/dy) of `height_smooth`. Shape (..., 2)."""
         fn = self._gradient_function()
-        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, y = _broadcast(x, y)
         g = np.asarray(fn(x.ravel()[None, :], y.ravel()[None, :]))
         return g.T.reshape(*x.shape, 2)
 
@@ -207,7 +214,7 @@ class FlatTerrain(Terrain):
     kind: ClassVar[str] = "flat"
 
     def height(self, x, y):
-        x, _ = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, _ = _broadcast(x, y)
         return np.zeros(x.shape)
 
     def height_at(self, x, y):
@@ -242,14 +249,14 @@ class GapTerrain(Terrain):
         return self.gap_start + self.gap_width
 
     def height(self, x, y):
-        x, _ = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, _ = _broadcast(x, y)
         return np.where((x > self.gap_start) & (x < self.gap_end), -self.depth, 0.0)
 
     def height_at(self, x, y):
         return -self.depth if self.gap_start < x < self.gap_end else 0.0
 
     def edge_distance(self, x, y):
-        x, _ = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, _ = _broadcast(x, y)
         return np.minimum(np.abs(x - self.gap_start), np.abs(x - self.gap_end))
 
     def height_smooth(self, x, y):
@@ -300,14 +307,14 @@ class StepTerrain(Terrain):
             raise ConfigError(f"step_height must be non-zero and at most 0.4 m, got {self.step_height!r}")
 
     def height(self, x, y):
-        x, _ = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, _ = _broadcast(x, y)
         return np.where(x >= self.step_x, self.step_height, 0.0)
 
     def height_at(self, x, y):
         return self.step_height if x >= self.step_x else 0.0
 
     def edge_distance(self, x, y):
-        x, _ = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, _ = _broadcast(x, y)
         return np.abs(x - self.step_x)
 
     def height_smooth(self, x, y):
@@ -362,7 +369,7 @@ class SlopeTerrain(Terrain):
         return self.slope_length * math.tan(self.angle)
 
     def height(self, x, y):
-        x, _ = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, _ = _broadcast(x, y)
         return np.clip(x - self.slope_start, 0.0, self.slope_length) * math.tan(self.angle)
 
     def normal(self, x, y):
@@ -373,7 +380,7 @@ class SlopeTerrain(Terrain):
         return n
 
     def edge_distance(self, x, y):
-        x, _ = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, _ = _broadcast(x, y)
         return np.minimum(np.abs(x - self.slope_start), np.abs(x - self.slope_start - self.slope_length))
 
     def height_smooth(self, x, y):
@@ -486,7 +493,7 @@ class RoughTerrain(Terrain):
 
     def _locate(self, x, y):
         xs, ys, H = self._grid_cached()
-        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        x, y = _broadcast(x, y)
         dx, dy = xs[1] - xs[0], ys[1] - ys[0]
         u = np.clip((x - xs[0]) / dx, 0, len(xs) - 1 - 1e-9)
         v = np.clip((y - ys[0]) / dy, 0, len(ys) - 1 - 1e-9)
