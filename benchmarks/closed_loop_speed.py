@@ -2,11 +2,12 @@
 
 The real-time factor is the benchmark's own (`baselines.bench.episode.run_episode`: simulated
 time over the wall time of the rollout, the table's ``realtime_factor``): observation, the
-controller's tick (MPC, WBC, estimators) and the env's step, at 400 Hz. A host's speed drifts by
-tens of percent over an hour, so the code's share is measured as a ratio: `--baseline` (a git
-revision) is checked out into a temporary worktree, and each case is run alternately with its
-code and this tree's, in fresh processes pinned to one core, `--rounds` times each (the median
-is reported). Each case's episode numbers (tracking, orientation and wheel errors, energy) are
+controller's tick (MPC, WBC, estimators) and the env's step, at 400 Hz. This host's speed drifts
+by tens of percent within seconds to minutes, so the code's share is measured as a ratio of two
+runs made at the same time: `--baseline` (a git revision) is checked out into a temporary
+worktree, and each case runs in two fresh processes at once, the baseline's code pinned to one
+core and this tree's to the other, the cores swapped every round (`--rounds`; medians
+reported). Each case's episode numbers (tracking, orientation and wheel errors, energy) are
 compared between the revisions: a speed-up that changes no number says so.
 
 Writes ``results/<name>.{json,md}``. Run:
@@ -46,14 +47,19 @@ print(json.dumps(out))
 """
 
 
-def _run(tree: Path, cases: list[tuple]) -> list[dict]:
+def _start(tree: Path, cases: list[tuple], core: int) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1", "MUJOCO_GL": "egl"}
-    core = str(min(os.sched_getaffinity(0)))
-    out = subprocess.run(
-        ["taskset", "-c", core, sys.executable, "-c", CHILD, json.dumps(cases), json.dumps(METRICS)],
-        env=env, cwd=tree, capture_output=True, text=True, check=True,
+    return subprocess.Popen(
+        ["taskset", "-c", str(core), sys.executable, "-c", CHILD, json.dumps(cases), json.dumps(METRICS)],
+        env=env, cwd=tree, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _result(process: subprocess.Popen) -> list[dict]:
+    out, err = process.communicate()
+    if process.returncode != 0:
+        raise RuntimeError(f"benchmark child failed ({process.returncode}): {err[-2000:]}")
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def _largest_difference(a: dict, b: dict) -> float:
@@ -77,25 +83,32 @@ def main(argv=None) -> int:
     cases = [
         (s, c, "to", cond, args.seed) for c in args.controllers for s in args.scenarios for cond in args.conditions
     ]
-    runs: dict[str, list[list[dict]]] = {"baseline": [], "this": []}
+    cores = sorted(os.sched_getaffinity(0))
+    if len(cores) < 2:
+        parser.error("needs two cores (the two revisions run at the same time, one per core)")
+    runs: dict[str, list[list[dict]]] = {"baseline": [[] for _ in cases], "this": [[] for _ in cases]}
     with tempfile.TemporaryDirectory() as tmp:
         with baseline_worktree(args.baseline, ROOT, Path(tmp) / "baseline") as base:
             for r in range(args.rounds):
-                for label, tree in (("baseline", base), ("this", ROOT)):
-                    t0 = time.perf_counter()
-                    runs[label].append(_run(tree, cases))
-                    print(f"round {r + 1}/{args.rounds} {label}: {time.perf_counter() - t0:.0f} s", flush=True)
+                t0 = time.perf_counter()
+                a, b = (cores[0], cores[1]) if r % 2 == 0 else (cores[1], cores[0])
+                for i, case in enumerate(cases):
+                    both = {"baseline": _start(base, [case], a), "this": _start(ROOT, [case], b)}
+                    for label, process in both.items():
+                        runs[label][i].append(_result(process)[0])
+                print(f"round {r + 1}/{args.rounds}: {time.perf_counter() - t0:.0f} s", flush=True)
     rows = []
     for i, (scenario, controller, _, condition, _) in enumerate(cases):
         row = {"scenario": scenario, "controller": controller, "condition": condition}
-        for label, rounds in runs.items():
-            eps = [r[i] for r in rounds]
-            row[f"{label}_realtime"] = float(np.median([e["sim_time_s"] / e["wall_s"] for e in eps]))
-            row[f"{label}_tick_us"] = float(np.median([1e6 * e["wall_s"] / e["steps"] for e in eps]))
-        row["speedup"] = row["this_realtime"] / row["baseline_realtime"]
-        row["steps"] = runs["this"][0][i]["steps"]
-        row["success"] = bool(runs["this"][0][i]["success"])
-        row["largest_relative_difference"] = _largest_difference(runs["this"][0][i], runs["baseline"][0][i])
+        for label, eps in runs.items():
+            row[f"{label}_realtime"] = float(np.median([e["sim_time_s"] / e["wall_s"] for e in eps[i]]))
+            row[f"{label}_tick_us"] = float(np.median([1e6 * e["wall_s"] / e["steps"] for e in eps[i]]))
+        # the ratio of each round's simultaneous pair, then the median over rounds
+        pairs = zip(runs["baseline"][i], runs["this"][i], strict=True)
+        row["speedup"] = float(np.median([b["wall_s"] / t["wall_s"] for b, t in pairs]))
+        row["steps"] = runs["this"][i][0]["steps"]
+        row["success"] = bool(runs["this"][i][0]["success"])
+        row["largest_relative_difference"] = _largest_difference(runs["this"][i][0], runs["baseline"][i][0])
         rows.append(row)
     by_controller = {
         c: {
@@ -105,11 +118,12 @@ def main(argv=None) -> int:
         for c in args.controllers
     }
     lines = [
-        f"# Closed-loop real-time factor against {args.baseline}, same run, one core",
+        f"# Closed-loop real-time factor against {args.baseline}, at the same time, one core each",
         "",
         f"`benchmarks/closed_loop_speed.py`, {time.strftime('%Y-%m-%d')}: `to` references, seed {args.seed}; "
-        f"medians over {args.rounds} alternated fresh processes per revision; the benchmark's real-time factor "
-        "(simulated over wall time of the rollout at 400 Hz).",
+        f"{args.rounds} rounds, each case in two processes at once (one per core, swapped every round); "
+        "the benchmark's real-time factor (simulated over wall time of the rollout at 400 Hz), median over the "
+        "rounds; the speed-up is the median of the rounds' simultaneous ratios.",
         "",
         "| controller | scenario | condition | real-time factor baseline / this | tick [us] baseline / this "
         "| speed-up | numbers equal? |",
