@@ -82,7 +82,9 @@ class WbcPolicy:
         self.fixed_lookahead = round(cfg.delay_compensation_s / base.control_dt)
         self.lookahead = self.fixed_lookahead
         self.delay_estimate = (
-            DelayEstimate(base.control_dt) if cfg.delay_estimation and not self.fixed_lookahead else None
+            DelayEstimate(base.control_dt, min_steps=max(1, round(cfg.delay_min_s / base.control_dt)))
+            if cfg.delay_estimation and not self.fixed_lookahead
+            else None
         )
         # the friction the controllers assume: what they are told, less a margin, lowered on slip
         self.friction_estimate = (

@@ -95,6 +95,9 @@ class WbcConfig:
         delay_estimation: with no `delay_compensation_s`, the policy identifies the loop delay
             online from its commands and the measured joint velocities and compensates it once
             the estimate is clear (`controllers.delay_estimate`); False: no compensation.
+        delay_min_s: the smallest estimated delay that is compensated [s] (rounded to ticks:
+            `DelayEstimate`'s ``min_steps``). 10 ms (4 ticks) by default; the wheel-aware expert
+            (``expert_wheels``) uses 7.5 ms, measured on held-out seeds (`baselines.bench.controllers`).
         friction_adaptation, friction_margin: the policy keeps its forces within
             ``friction_margin`` times the friction it believes, which starts at the told one
             (`ControlModel.friction`) and falls when a stance wheel slips
@@ -135,6 +138,7 @@ class WbcConfig:
     ground_release_m: float = 0.05
     delay_compensation_s: float = 0.0
     delay_estimation: bool = True
+    delay_min_s: float = 0.01
     friction_adaptation: bool = True
     friction_margin: float = 0.8
     friction_min: float = 0.5
@@ -145,7 +149,7 @@ class WbcConfig:
     solver: str = "daqp"
 
     def __post_init__(self):
-        for name in ("f_max", "w_base", "w_reg"):
+        for name in ("f_max", "w_base", "w_reg", "delay_min_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"WbcConfig.{name} must be > 0, got {getattr(self, name)!r}")
         if not (self.slip_min_load_n >= 0 and self.load_observer_s > 0):

@@ -37,10 +37,19 @@ def _expert(env):
 
 
 def _expert_wheels(env):
+    """The wheel-aware expert. It compensates loop delays from 7.5 ms on (3 ticks; the others
+    from 10 ms, `WbcConfig.delay_min_s`): on the table's Gap `to` · actuator seed 4 a 7.5 ms
+    transport delay left uncompensated let its rolling feedback run the front wheels at 50-86
+    rad/s (17 planned) after the landing, 0.33 m past the goal; compensated it ends 0.053 m off.
+    On held-out seeds (10-19, 560 paired episodes over the 10 scenarios, `to` under nominal,
+    estimation, latency, actuator and hardware, `relaxed` under nominal and hardware) it rescued
+    one episode (Stairs `relaxed` · hardware, seed 12), lost none, and left every nominal,
+    estimation and latency episode equal to the bit (session 26, exploratory)."""
     from controllers.expert import ExpertPolicy
     from controllers.mpc import MpcConfig
+    from controllers.wbc import WbcConfig
 
-    return ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"))
+    return ExpertPolicy(env, mpc_config=MpcConfig(model="wheels"), wbc_config=WbcConfig(delay_min_s=0.0075))
 
 
 def _learned_reference(env):

@@ -85,8 +85,12 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--controller", default="expert", choices=list(CONTROLLERS), help="the demonstrator")
     rec.add_argument("--reference", default="to", choices=list(REFERENCES), help="reference quality tracked")
     rec.add_argument("--first-seed", type=int, default=0, help="first benchmark seed (the table scores 0, 1, ...)")
-    rec.add_argument("--action-noise", type=float, default=0.0,
-                     help="std of exploration noise on the applied actions (labels kept in infos['expert_action'])")
+    rec.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        help="std of exploration noise on the applied actions (labels kept in infos['expert_action'])",
+    )
     rec.add_argument("--reset-noise", type=float, default=RESET_NOISE, help="reset_noise_scale (m, rad)")
     rec.add_argument("--description", default="", help="the dataset's description")
     rec.add_argument("--quiet", action="store_true", help="no progress bar")

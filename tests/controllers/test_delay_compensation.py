@@ -41,8 +41,8 @@ def test_compensating_a_25_ms_transport_delay_restores_the_nominal_error_on_the_
     assert undelayed == nominal and policy.info()["delay_compensated_ms"] == 0.0
 
 
-@pytest.mark.parametrize("delay", [0, 4, 11])
-def test_the_delay_estimate_finds_the_lag_of_a_noisy_joint_response(delay):
+@pytest.mark.parametrize("delay, min_steps", [(0, 4), (3, 4), (4, 4), (11, 4), (0, 3), (3, 3)])
+def test_the_delay_estimate_finds_the_lag_of_a_noisy_joint_response(delay, min_steps):
     # 16 joints whose velocities follow the commanded accelerations `delay` ticks late, measured
     # with correlated noise of the benchmark's ``estimation`` size (0.87 rad/s, 20 ms)
     rng = np.random.default_rng(delay)
@@ -53,14 +53,14 @@ def test_the_delay_estimate_finds_the_lag_of_a_noisy_joint_response(delay):
     for k in range(n):
         v[k + 1] = v[k] + dt * (qdd[k - delay] if k >= delay else 0.0)
     noise = np.zeros(16)
-    est = DelayEstimate(dt)
+    est = DelayEstimate(dt, min_steps=min_steps)
     steps = []
     for k in range(n):
         noise = noise * np.exp(-dt / 0.02) + 0.87 * np.sqrt(1 - np.exp(-2 * dt / 0.02)) * rng.normal(size=16)
         steps.append(est.update(v[k] + noise))
         est.commanded(qdd[k])
     assert est.estimate == delay
-    # compensated where it is at least 4 ticks, and only once the evidence has held for 0.1 s
+    # compensated where it is at least min_steps ticks, and only once the evidence has held for 0.1 s
     # after the first 0.25 s; never where it is not
     assert steps[-1] == (delay if delay >= est.min_steps else 0)
     assert all(s == 0 for s in steps[: est.settle + est.hold - 1])
@@ -68,6 +68,22 @@ def test_the_delay_estimate_finds_the_lag_of_a_noisy_joint_response(delay):
         assert est.ratio > 1.05
     est.reset()
     assert est.estimate == 0 and est.update(np.zeros(16)) == 0
+
+
+def test_the_wheel_aware_expert_compensates_a_75_ms_delay_the_others_leave():
+    """`expert_wheels` compensates loop delays from 7.5 ms (3 ticks) on, the other controllers
+    from 10 ms (`WbcConfig.delay_min_s`): on the Gap with a 7.5 ms transport delay the one finds
+    and compensates it, the WBC alone finds it and leaves it."""
+    from baselines.bench.controllers import resolve
+
+    env = Actuator(gym.make(wl_envs.env_id("Gap")), delay_s=0.0075, lag_s=0.0)
+    policy = resolve("expert_wheels")(env)
+    _, _, info = rollout(env, policy, seed=0)
+    assert info["is_success"] and policy.delay_estimate.estimate == 3 and policy.lookahead == 3
+    _, info, policy = _gap(0.0075, 0.0, estimation=True)
+    assert policy.delay_estimate.estimate == 3 and policy.lookahead == 0
+    with pytest.raises(ConfigError, match="delay_min_s"):
+        WbcConfig(delay_min_s=0.0)
 
 
 def test_bad_delay_estimate_settings_are_refused():
