@@ -83,7 +83,7 @@ class ContactForceObserver:
         Returns the loads (n,) [N]."""
         m, d = self.model, self.data
         M = pin.crba(m, d, q)
-        if not self._full_mass_matrix:  # pinocchio before 4 fills the upper triangle only
+        if not self._full_mass_matrix:  # this pinocchio fills the upper triangle only (`fills_mass_matrix`)
             M[self._lower] = M.T[self._lower]
         p = M @ v
         if self._p0 is None:

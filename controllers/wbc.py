@@ -347,14 +347,12 @@ class WholeBodyController:
         )
 
     def measure(self, q: np.ndarray, v: np.ndarray, target: WbcTarget) -> WbcState:
-        """The `WbcState` at (q, v): dynamics, frames and the contact state `target` implies.
-
-        On every tick: the four wheels' Jacobians and drifts are stacked and their contact
-        points' rows formed in one pass each (a loop over the wheels cost as much again)."""
+        """The `WbcState` at (q, v): dynamics, frames and the contact state `target` implies
+        (the four wheels' Jacobians and drifts stacked, their contact points' rows formed at once)."""
         cfg, model, data = self.config, self.model, self.data
         pin.computeAllTerms(model, data, q, v)
         M = data.M.copy()
-        if not self._full_mass_matrix:  # pinocchio before 4 fills the upper triangle only
+        if not self._full_mass_matrix:  # this pinocchio fills the upper triangle only (`fills_mass_matrix`)
             M[self._lower] = M.T[self._lower]
         h = data.nle + self.damping * v
         pin.forwardKinematics(model, data, q, v, self._zero_v)  # frame accelerations at qdd = 0
