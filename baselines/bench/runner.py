@@ -38,10 +38,12 @@ ALL_CONDITIONS = tuple(CONDITIONS)
 PRESETS: dict[str, tuple[Block, ...]] = {
     # a few minutes on 2 cores: the main view's cells, one seed
     "quick": (Block(("to", "relaxed"), ("nominal", "hardware"), 1),),
-    # under an hour on 2 cores (1,750 episodes): the main view and the kinematic references with
-    # 10 seeds, every other condition on the TO's references with 5
+    # the main view and the kinematic references with 10 seeds nominal and 20 under `hardware`
+    # (its draws of friction, payload, actuators, delay and estimator make a 10-seed survival
+    # cell move by a seed's draw), every other condition on the TO's references with 5
     "full": (
-        Block(("to", "relaxed", "kinematic"), ("nominal", "hardware"), 10),
+        Block(("to", "relaxed", "kinematic"), ("nominal",), 10),
+        Block(("to", "relaxed", "kinematic"), ("hardware",), 20),
         Block(("to",), tuple(c for c in ALL_CONDITIONS if c not in ("nominal", "hardware")), 5),
     ),
 }
