@@ -40,11 +40,11 @@ PRESETS: dict[str, tuple[Block, ...]] = {
     "quick": (Block(("to", "relaxed"), ("nominal", "hardware"), 1),),
     # the main view and the kinematic references with 10 seeds nominal and 20 under `hardware`
     # (its draws of friction, payload, actuators, delay and estimator make a 10-seed survival
-    # cell move by a seed's draw), every other condition on the TO's references with 5
+    # cell move by a seed's draw), every other condition on the TO's references with 10
     "full": (
         Block(("to", "relaxed", "kinematic"), ("nominal",), 10),
         Block(("to", "relaxed", "kinematic"), ("hardware",), 20),
-        Block(("to",), tuple(c for c in ALL_CONDITIONS if c not in ("nominal", "hardware")), 5),
+        Block(("to",), tuple(c for c in ALL_CONDITIONS if c not in ("nominal", "hardware")), 10),
     ),
 }
 
