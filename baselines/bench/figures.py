@@ -72,8 +72,9 @@ def plot_paired_differences(diffs: pd.DataFrame, path: Path, max_panels: int = 1
 
 
 def plot_survival(cells: pd.DataFrame, path: Path) -> Path:
-    """Success rate per scenario and controller, one panel per (reference, condition) of the
-    main view (and the kinematic references), from `cell_summary`'s rows."""
+    """Success rate per scenario and controller, with a tick at its 95 % interval's lower end, one
+    panel per (reference, condition) of the main view (and the kinematic references), from
+    `cell_summary`'s rows."""
     present = list(dict.fromkeys(zip(cells["reference"], cells["condition"], strict=True)))
     columns = [c for c in _panel_order(present) if c in present and c[1] in ("nominal", "hardware")]
     scenarios = ordered(cells["scenario"], list(wl_envs.SCENARIOS))
@@ -87,10 +88,15 @@ def plot_survival(cells: pd.DataFrame, path: Path) -> Path:
         for j, controller in enumerate(controllers):
             sel = part[part["controller"] == controller].set_index("scenario").reindex(scenarios)
             x = np.arange(len(scenarios)) + width * (j - (len(controllers) - 1) / 2)
-            ax.bar(x, 100 * sel["success_rate"].to_numpy(dtype=float), width, label=controller)
+            rate = 100 * sel["success_rate"].to_numpy(dtype=float)
+            ax.bar(x, rate, width, label=controller)
+            if "success_ci_low" in sel:  # the lower end of each rate's 95 % interval (`stats.rate_ci`)
+                low = 100 * sel["success_ci_low"].to_numpy(dtype=float)
+                ax.plot(x, low, "_", color="0.15", markersize=max(2.0, 60 * width), markeredgewidth=1.0)
         ax.set_xticks(np.arange(len(scenarios)), scenarios, rotation=40, ha="right", fontsize=8)
         ax.set_ylim(0, 105)
         ax.set_ylabel("success [%]")
         ax.set_title(f"{reference} · {condition}", fontsize=9)
     return _finish(fig, axes, len(columns), "lower left", path,
-                   "Survival: episodes that end within 0.2 m of the goal without falling")  # fmt: skip
+                   "Survival: episodes that end within 0.2 m of the goal without falling "
+                   "(tick: the lower end of the 95 % Wilson interval)")  # fmt: skip

@@ -1,9 +1,11 @@
-"""Statistics of the benchmark's cells: means with 95 % bootstrap intervals, success rates, and
-paired (same seed, same perturbation) differences between controllers.
+"""Statistics of the benchmark's cells: means with 95 % bootstrap intervals, success rates with
+their 95 % intervals, and paired (same seed, same perturbation) differences between controllers.
 
-Intervals are scipy's bootstrap (`scipy.stats.bootstrap`, BCa, 9,999 resamples, a fixed seed so
-that a table is reproducible). A cell whose values are all equal has a zero-width interval;
-one with fewer than 2 values has none (NaN).
+Intervals of means are scipy's bootstrap (`scipy.stats.bootstrap`, BCa, 9,999 resamples, a fixed
+seed so that a table is reproducible). A cell whose values are all equal has a zero-width
+interval; one with fewer than 2 values has none (NaN). A success rate's interval is Wilson's score
+interval (`scipy.stats.binomtest`): a bootstrap of 20 successes out of 20 would read [1, 1], while
+Wilson's says what 20 seeds can tell, [0.84, 1].
 """
 
 from __future__ import annotations
@@ -70,16 +72,26 @@ def mean_ci(values) -> Estimate:
     return Estimate(mean, low, high, n)
 
 
+def rate_ci(successes: int, n: int) -> tuple[float, float]:
+    """The 95 % Wilson score interval of a success rate of `successes` out of `n` (NaN for n = 0)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    ci = stats.binomtest(int(successes), int(n)).proportion_ci(confidence_level=CONFIDENCE, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
 CELL = ["scenario", "controller", "reference", "condition"]
 
 
 def cell_summary(df: pd.DataFrame) -> pd.DataFrame:
     """One row per (scenario, controller, reference, condition) of the ``ok`` episodes: n, mean
-    tracking error [m] with its interval, success rate, fall rate."""
+    tracking error [m] with its interval, success rate with its interval (`rate_ci`), fall rate."""
     ok = df[df["status"] == "ok"]
     rows = []
     for key, part in ok.groupby(CELL, sort=False):
         est = mean_ci(part["tracking_error_m"])
+        success = part["success"].astype(bool)
+        low, high = rate_ci(int(success.sum()), len(success))
         rows.append(
             {
                 **dict(zip(CELL, key, strict=True)),
@@ -87,7 +99,9 @@ def cell_summary(df: pd.DataFrame) -> pd.DataFrame:
                 "error_mean_m": est.mean,
                 "error_ci_low_m": est.low,
                 "error_ci_high_m": est.high,
-                "success_rate": float(part["success"].astype(bool).mean()),
+                "success_rate": float(success.mean()),
+                "success_ci_low": low,
+                "success_ci_high": high,
                 "fall_rate": float(part["fell"].astype(bool).mean()),
             }
         )

@@ -255,6 +255,29 @@ def test_bootstrap_intervals_and_paired_differences():
     assert d["n_pairs"] == 10 and abs(d["diff_mean_m"] - 0.01) < 1e-12 and d["worse"] and not d["better"]
 
 
+def test_survival_intervals_are_wilsons_and_reach_the_cells():
+    import numpy as np
+
+    from baselines.bench.stats import cell_summary, rate_ci
+
+    def wilson(k, n, z=1.959963984540054):  # the score interval in closed form
+        p = k / n
+        centre, half = (p + z * z / (2 * n)), z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        return (centre - half) / (1 + z * z / n), (centre + half) / (1 + z * z / n)
+
+    for k, n in ((20, 20), (19, 20), (17, 20), (0, 5), (3, 10)):
+        assert np.allclose(rate_ci(k, n), wilson(k, n), atol=1e-12)
+    low, high = rate_ci(20, 20)
+    assert high == 1.0 and 0.83 < low < 0.84  # 20 of 20 seeds cannot tell 95 % from 100 %
+    assert all(np.isnan(rate_ci(0, 0)))
+    rows = [{"scenario": "Gap", "controller": "x", "reference": "to", "condition": "hardware", "seed": s,
+             "status": "ok", "tracking_error_m": 0.05, "success": s != 3, "fell": s == 3}
+            for s in range(20)]  # fmt: skip
+    cell = cell_summary(pd.DataFrame(rows)).iloc[0]
+    assert cell["success_rate"] == 0.95
+    assert np.allclose((cell["success_ci_low"], cell["success_ci_high"]), wilson(19, 20))
+
+
 def _children(pid: int) -> list[int]:
     path = Path(f"/proc/{pid}/task/{pid}/children")
     return [int(c) for c in path.read_text().split()] if path.exists() else []
