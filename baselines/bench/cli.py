@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="the default preset (a few minutes on 2 cores)")
-    mode.add_argument("--full", action="store_true", help="the committed table's preset (about an hour on 2 cores)")
+    mode.add_argument("--full", action="store_true", help="the committed table's preset (about 2 h on 2 cores)")
     parser.add_argument(
         "--scenarios",
         default="all",
