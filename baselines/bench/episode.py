@@ -58,11 +58,15 @@ class Task:
         return zlib.crc32(f"{self.scenario}/{self.condition}/{self.seed}".encode())
 
 
-def make_env(task: Task, reset_noise_scale: float = RESET_NOISE, action_mode: str | None = None):
-    """The env of `task` and the condition's drawn parameters (contact forces logged for the figures).
+def make_env(
+    task: Task, reset_noise_scale: float = RESET_NOISE, action_mode: str | None = None, log_contact_forces: bool = True
+):
+    """The env of `task` and the condition's drawn parameters.
 
     `action_mode`: the env's (``"torque"`` or ``"pd"``); default: the one the task's controller
-    acts in (`baselines.bench.controllers.action_mode`)."""
+    acts in (`baselines.bench.controllers.action_mode`). `log_contact_forces`: record the wheels'
+    contact forces every tick for the figures (`WheeledLeggedEnv`; no number of an episode's row
+    reads them)."""
     import gymnasium as gym
 
     from wl_envs.robot.params import default_robot_params
@@ -71,7 +75,7 @@ def make_env(task: Task, reset_noise_scale: float = RESET_NOISE, action_mode: st
     robot = default_robot_params()
     rng = np.random.default_rng(task.env_seed)
     kwargs: dict = {
-        "log_contact_forces": True,
+        "log_contact_forces": log_contact_forces,
         "reset_noise_scale": reset_noise_scale,
         "reference": task_reference(task.scenario, task.reference, condition, robot),
         "action_mode": action_mode or controller_action_mode(task.target or task.controller),
@@ -113,8 +117,10 @@ def run_episode(
     video_dir: Path | None = None,
     reset_noise_scale: float = RESET_NOISE,
 ) -> dict:
-    """Run `task` and return its row (the shared metric, `wl_envs.metrics.tracking_errors`)."""
-    env, params = make_env(task, reset_noise_scale)
+    """Run `task` and return its row (the shared metric, `wl_envs.metrics.tracking_errors`). The
+    wheels' contact forces are logged only for a figure (logging them every tick cost 4-6 % of
+    the closed loop's wall time, session 27; the row is the same to the bit either way)."""
+    env, params = make_env(task, reset_noise_scale, log_contact_forces=figure_dir is not None)
     t0 = time.perf_counter()
     policy = resolve(task.target or task.controller)(env)
     check_policy(policy, task.target or task.controller)

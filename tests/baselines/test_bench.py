@@ -397,6 +397,20 @@ def test_a_bare_run_never_writes_into_results(monkeypatch, tmp_path):
     assert seen["out"] == Path("runs/bench-quick") and not (tmp_path / "results").exists()
 
 
+def test_logging_the_contact_forces_for_a_figure_changes_no_number(tmp_path):
+    """`run_episode` logs the wheels' contact forces only when it draws the figure; the row is the
+    same to the bit either way (the log reads MuJoCo's constraint forces, it sets nothing)."""
+    task = Task("Drive", "wbc_only", "to", "hardware", 1)
+    plain, drawn = bench.run_episode(task), bench.run_episode(task, figure_dir=tmp_path)
+    assert (tmp_path / "Drive" / "wbc_only_to_hardware.png").stat().st_size > 0
+    timing = {"wall_s", "realtime_factor", "setup_s"} | {k for k in plain if k.endswith("_ms_median") or "_ms_p" in k}
+    numbers = {k for k, v in plain.items() if k not in timing and isinstance(v, (int, float, str, bool))}
+    def text(row):  # json: a NaN reads as a NaN
+        return json.dumps({k: row[k] for k in numbers}, sort_keys=True)
+
+    assert len(numbers) > 20 and text(plain) == text(drawn)
+
+
 @pytest.mark.parametrize(
     "task",
     [
@@ -406,6 +420,7 @@ def test_a_bare_run_never_writes_into_results(monkeypatch, tmp_path):
         Task("Gap", "expert_wheels", "to", "nominal", 0),
         Task("Gap", "expert_pd", "to", "nominal", 3),
         Task("PaceForward", "dagger", "to", "push", 2),
+        Task("Stairs", "expert_wheels", "relaxed", "hardware", 17),  # one of session 27's added seeds
     ],
     ids=lambda t: t.key,
 )
