@@ -405,6 +405,7 @@ def test_logging_the_contact_forces_for_a_figure_changes_no_number(tmp_path):
     assert (tmp_path / "Drive" / "wbc_only_to_hardware.png").stat().st_size > 0
     timing = {"wall_s", "realtime_factor", "setup_s"} | {k for k in plain if k.endswith("_ms_median") or "_ms_p" in k}
     numbers = {k for k, v in plain.items() if k not in timing and isinstance(v, (int, float, str, bool))}
+
     def text(row):  # json: a NaN reads as a NaN
         return json.dumps({k: row[k] for k in numbers}, sort_keys=True)
 
