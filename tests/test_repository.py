@@ -9,9 +9,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS_BUDGET_MB = 18.5  # 17.2 MB measured with the 9,540-episode table of session 27 (20 seeds under hardware,
-# 10 under the other conditions: episodes.csv 6.9 MB, .parquet 1.9 MB; 13.0 MB at 5,360 episodes, 10 MB at 3,040);
-# curated figures 4.0 MB, 3 videos 2.4 MB. The other videos stay in the run directory (0.8-1.3 MB each)
+RESULTS_BUDGET_MB = 13.5  # 12.3 MB measured with the 9,540-episode table of session 27 (20 seeds under hardware,
+# 10 under the other conditions: episodes.csv.gz 2.0 MB, as text 6.9 MB; .parquet 1.9 MB; 13.0 MB at 5,360 episodes
+# with the CSV as text); curated figures 4.0 MB, 3 videos 2.4 MB. The other videos stay in the run directory
+# (0.8-1.3 MB each)
 
 
 def _tracked(folder: str) -> list[Path]:

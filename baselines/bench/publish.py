@@ -3,17 +3,21 @@ folder (``wl-bench --publish results``): what a reader needs, not the run's work
 
 Left in the run directory: ``episodes/`` (one file per episode; ``episodes.csv`` and
 ``episodes.parquet`` hold the same rows) and the per-episode figures and videos outside
-`CURATED`. The curated figures show the cells where the table's story is told: the scenarios
-with swings, jumps and steps, on the kinematic references (the thesis's claim) and under
-``hardware``, for the expert and the baseline; the baseline on two relaxed references; the ramps
-and the rough ground under ``hardware``; videos of the expert under ``hardware`` (the other
-scenarios' videos stay in the run directory: each GIF is 0.8-1.3 MB).
+`CURATED`; the rows as text are published gzip-compressed, ``episodes.csv.gz`` (`COMPRESSED`).
+The curated figures show the cells where the table's story is told: the scenarios with swings,
+jumps and steps, on the kinematic references (the thesis's claim) and under ``hardware``, for the
+expert and the baseline; the baseline on two relaxed references; the ramps and the rough ground
+under ``hardware``; videos of the expert under ``hardware`` (the other scenarios' videos stay in
+the run directory: each GIF is 0.8-1.3 MB).
 """
 
 from __future__ import annotations
 
+import gzip
 import shutil
 from pathlib import Path
+
+from wl_envs.files import atomic_write
 
 TABLES = (
     "tracking_table.md",
@@ -27,6 +31,10 @@ TABLES = (
     "figures/paired_differences.png",
     "figures/survival.png",
 )
+COMPRESSED = ("episodes.csv",)
+"""Tables published as ``<name>.gz`` (gzip without a timestamp: a republish of the same rows writes
+the same bytes): the 9,540 rows' CSV is 6.9 MB as text and 2.0 MB compressed, and
+``pd.read_csv`` reads it as it is (the parquet beside it needs pyarrow)."""
 CURATED_SCENARIOS = ("TrotForward", "PaceForward", "Gap", "Stairs")
 CURATED_CELLS = (("kinematic", "nominal"), ("to", "hardware"))
 TERRAIN_SCENARIOS = ("Slope", "SlopeTrot", "Rough")
@@ -60,9 +68,15 @@ def publish(run_dir: Path, results: Path) -> list[Path]:
     written = []
     for name in (*TABLES, *CURATED):
         src = run_dir / name
-        if src.exists():
-            dst = results / name
-            dst.parent.mkdir(parents=True, exist_ok=True)
+        if not src.exists():
+            continue
+        dst = results / name
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if name in COMPRESSED:
+            dst.unlink(missing_ok=True)  # an uncompressed copy from before
+            dst = dst.with_name(dst.name + ".gz")
+            atomic_write(dst, gzip.compress(src.read_bytes(), compresslevel=9, mtime=0))
+        else:
             shutil.copyfile(src, dst)
-            written.append(dst)
+        written.append(dst)
     return written

@@ -3,6 +3,7 @@ recorded; the same tasks on Ray; user controllers scored beside the built-in one
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import signal
@@ -60,8 +61,15 @@ def test_writes_episodes_tables_and_resumes(tmp_path, capsys):
     again = tmp_path / "again"
     assert main([*SMALL, "--workers", "1", "--out", str(again), "--restore", str(tmp_path / "results")]) == 0
     assert "restored 4 episodes" in (text := capsys.readouterr().out) and "0 episodes to run, 4 already" in text
-    for name in ("episodes.csv", "tracking_table.md", "cells.csv", "paired_differences.csv", "timing_table.md"):
+    for name in ("tracking_table.md", "cells.csv", "paired_differences.csv", "timing_table.md"):
         assert (again / name).read_bytes() == (tmp_path / "results" / name).read_bytes(), name
+    # the rows as text are published compressed, without a timestamp: the same rows, the same bytes
+    published = tmp_path / "results" / "episodes.csv.gz"
+    assert gzip.decompress(published.read_bytes()) == (again / "episodes.csv").read_bytes()
+    assert not (tmp_path / "results" / "episodes.csv").exists()
+    first = published.read_bytes()
+    assert main([*SMALL, "--workers", "1", "--out", str(again), "--publish", str(tmp_path / "results")]) == 0
+    assert published.read_bytes() == first
 
 
 def test_a_crashing_task_is_recorded_and_the_rest_go_on(tmp_path, monkeypatch):
